@@ -1,0 +1,65 @@
+# psmesh: patient-specific organ meshes from CT/MR exams (AGPL-3.0-or-later, see LICENSE).
+cmake_minimum_required(VERSION 3.22)
+# ITK's HDF5 check compiles C, so C is enabled next to C++.
+project(psmesh VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(PSMESH_STRICT "Treat warnings as errors" OFF)
+option(PSMESH_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+option(PSMESH_BUILD_TESTS "Build the Catch2 test suite" ON)
+option(PSMESH_BUILD_BENCH "Build the Google Benchmark programs" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(PsmeshTargetOptions)
+
+find_package(ITK 5.2 REQUIRED COMPONENTS
+  ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta ITKIOGDCM ITKGDCM ITKIOPNG
+  ITKImageGrid ITKImageIntensity ITKAnisotropicSmoothing ITKSmoothing)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
+
+configure_file(pipeline/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/psmesh/version.h @ONLY)
+
+# psmesh_itk: the only translation units that see ITK headers. ITK 5.2 bundles its own Eigen, which cannot share a
+# translation unit with the system Eigen 3.4, so these files convert ITK images to psm::Volume and nothing else does.
+add_library(psmesh_itk OBJECT)
+psmesh_target_options(psmesh_itk)
+target_include_directories(psmesh_itk PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(psmesh_itk PRIVATE ${ITK_LIBRARIES} nlohmann_json::nlohmann_json ZLIB::ZLIB)
+
+# psmesh_lib: everything the CLI, the tests and the benchmarks link.
+add_library(psmesh_lib STATIC)
+add_library(psmesh::lib ALIAS psmesh_lib)
+psmesh_target_options(psmesh_lib)
+target_include_directories(psmesh_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(psmesh_lib
+  PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen Threads::Threads
+  PRIVATE psmesh_itk ${ITK_LIBRARIES} ZLIB::ZLIB)
+
+add_subdirectory(pipeline)
+add_subdirectory(stages)
+add_subdirectory(samples)
+add_subdirectory(export)
+
+add_executable(psmesh pipeline/cli/main.cpp)
+psmesh_target_options(psmesh)
+target_link_libraries(psmesh PRIVATE psmesh_lib CLI11::CLI11)
+target_sources(psmesh PRIVATE pipeline/cli/cli.cpp pipeline/cli/commands.cpp)
+
+if(PSMESH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(PSMESH_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,8 @@
+find_package(benchmark REQUIRED)
+file(GLOB PSMESH_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+foreach(src ${PSMESH_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  psmesh_target_options(${name})
+  target_link_libraries(${name} PRIVATE psmesh_lib benchmark::benchmark)
+endforeach()

@@ -1,0 +1,11 @@
+# Target-scoped compile options: warnings, -Werror under PSMESH_STRICT, sanitizers under PSMESH_SANITIZE.
+function(psmesh_target_options target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-deprecated-declarations)
+  if(PSMESH_STRICT)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+  if(PSMESH_SANITIZE)
+    target_compile_options(${target} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+    target_link_options(${target} PRIVATE -fsanitize=address,undefined)
+  endif()
+endfunction()

@@ -1,0 +1,1 @@
+target_sources(psmesh_lib PRIVATE frames.cpp)

@@ -1,0 +1,161 @@
+#include "pipeline/cli/cli.h"
+
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+#include "pipeline/cli/commands.h"
+#include "pipeline/errors.h"
+#include "psmesh/version.h"
+#include "stages/registry.h"
+
+namespace psm::cli {
+namespace {
+
+const std::map<std::string, ProgressStyle> kProgressStyles{
+    {"auto", ProgressStyle::Auto}, {"bar", ProgressStyle::Bar}, {"lines", ProgressStyle::Lines},
+    {"none", ProgressStyle::Quiet}};
+
+//! Options shared by run and the per-stage subcommands.
+struct PipelineArgs {
+  PipelineCommand command;
+  std::string exam;
+  std::vector<std::string> seed_files, config_files;
+  std::string seed_frame = "LPS", organ, series, progress = "auto";
+  bool quiet = false;
+};
+
+void add_pipeline_options(CLI::App& sub, PipelineArgs& a) {
+  sub.add_option("exam", a.exam, "exam: NIfTI (.nii, .nii.gz), NRRD, MetaImage (.mha, .mhd) file or DICOM folder")
+      ->required();
+  sub.add_option("--seeds", a.seed_files,
+                 "seed file(s): 3D Slicer Markups JSON (.mrk.json, LPS or RAS) or CSV (organ,x,y,z); one organ per "
+                 "markups node, named by the node ('liver_seeds' -> liver)");
+  sub.add_option("--seed", a.command.inputs.seed_args, "a seed point organ:x,y,z in mm (frame: --seed-frame)");
+  sub.add_option("--seed-frame", a.seed_frame, "frame of --seed points and of CSV rows without a frame column")
+      ->check(CLI::IsMember({"LPS", "RAS"}))
+      ->capture_default_str();
+  sub.add_option("--organ", a.organ, "organ name for all seeds (overrides the markups node names)");
+  sub.add_option("--series", a.series, "DICOM SeriesInstanceUID when the folder holds several series");
+  sub.add_option("-o,--output", a.command.output_dir, "output folder (replaced atomically on success)")->required();
+  sub.add_option("--config", a.config_files, "JSON configuration file(s), applied in order before the overrides");
+  sub.add_option("--set", a.command.overrides, "override a parameter: group.key=value (see psmesh params)");
+  sub.add_option("--progress", a.progress, "progress display")
+      ->check(CLI::IsMember({"auto", "bar", "lines", "none"}))
+      ->capture_default_str();
+  sub.add_flag("-q,--quiet", a.quiet, "no progress or informational output (errors still go to stderr)");
+  // Every parameter of every stage as --group.key VALUE, with its default, unit and range in the help text.
+  Config defaults;
+  for (auto& g : defaults.groups())
+    for (auto& p : g.params) {
+      const std::string key = g.name + "." + p.key;
+      const auto v = p.get();
+      const std::string def = v.is_string() ? v.get<std::string>() : v.dump();
+      const std::string help = p.doc + " [default " + (def.empty() ? "\"\"" : def) +
+                               (p.unit.empty() ? "" : " " + p.unit) + "; " + p.range_text() + "]";
+      sub.add_option_function<std::string>(
+             "--" + key, [&a, key](const std::string& value) { a.command.overrides.push_back(key + "=" + value); },
+             help)
+          ->group("Parameters (" + g.name + ": " + g.doc + ")")
+          ->type_name(p.unit.empty() ? "VALUE" : p.unit);
+    }
+}
+
+void finish_pipeline_args(PipelineArgs& a, const std::string& last_stage, int argc, char** argv) {
+  auto& c = a.command;
+  c.last_stage = last_stage;
+  c.inputs.exam = a.exam;
+  for (const auto& f : a.seed_files) c.inputs.seed_files.emplace_back(f);
+  for (const auto& f : a.config_files) c.config_files.emplace_back(f);
+  c.inputs.seed_arg_frame = a.seed_frame == "RAS" ? Frame::RAS : Frame::LPS;
+  if (!a.organ.empty()) c.inputs.organ = a.organ;
+  if (!a.series.empty()) c.overrides.insert(c.overrides.begin(), "ingest.series_uid=" + a.series);
+  c.progress = a.quiet ? ProgressStyle::Quiet : kProgressStyles.at(a.progress);
+  c.argv.assign(argv, argv + argc);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"psmesh " PSMESH_VERSION
+               ": patient-specific organ meshes from CT/MR exams by inflating deformable spheres from seed points.\n"
+               "World frame: LPS millimetres (DICOM patient coordinates). Exit codes: see README.md."};
+  app.set_version_flag("--version", "psmesh " PSMESH_VERSION);
+  app.require_subcommand(1);
+
+  PipelineArgs run_args;
+  auto* run = app.add_subcommand("run", "the whole pipeline: exam + seeds -> asset folder");
+  add_pipeline_options(*run, run_args);
+
+  std::vector<std::unique_ptr<PipelineArgs>> stage_args;
+  std::vector<std::pair<CLI::App*, std::string>> stage_subs;
+  for (const auto& stage : pipeline_stages()) {
+    stage_args.push_back(std::make_unique<PipelineArgs>());
+    auto* sub = app.add_subcommand(stage->name(), stage->summary() + " (runs the stages before it too)");
+    add_pipeline_options(*sub, *stage_args.back());
+    stage_subs.emplace_back(sub, stage->name());
+  }
+
+  PhantomOptions phantom;
+  std::string phantom_out, phantom_progress = "auto";
+  auto* ph = app.add_subcommand("phantom", "write the procedural CT phantom (exam, ground truth, seeds)");
+  ph->add_option("-o,--output", phantom_out, "output folder")->required();
+  ph->add_option("--size", phantom.size, "voxels i j k")->expected(3)->capture_default_str();
+  ph->add_option("--spacing", phantom.spacing_mm, "voxel spacing i j k in mm")->expected(3)->capture_default_str();
+  ph->add_option("--noise", phantom.noise_sigma_hu, "Gaussian noise sigma in HU")->capture_default_str();
+  ph->add_option("--seed", phantom.seed, "noise random seed")->capture_default_str();
+  ph->add_option("--progress", phantom_progress, "progress display")->check(CLI::IsMember({"auto", "lines", "none"}));
+
+  std::string demo_out = "out/demo";
+  auto* demo = app.add_subcommand("demo", "phantom into DIR/sample, then the whole pipeline into DIR/result");
+  demo->add_option("-o,--output", demo_out, "output folder")->capture_default_str();
+
+  bool params_json = false;
+  auto* params = app.add_subcommand("params", "list every parameter with its default, unit and range");
+  params->add_flag("--json", params_json, "as JSON");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "psmesh: usage error: " << e.what() << " (psmesh --help)\n";
+    return static_cast<int>(ExitCode::Usage);
+  }
+
+  install_signal_handlers();
+  try {
+    if (run->parsed()) {
+      finish_pipeline_args(run_args, pipeline_stages().back()->name(), argc, argv);
+      run_pipeline_command(run_args.command);
+    } else if (ph->parsed()) {
+      run_phantom_command(phantom, phantom_out, kProgressStyles.at(phantom_progress));
+    } else if (demo->parsed()) {
+      run_demo_command(demo_out, ProgressStyle::Auto);
+    } else if (params->parsed()) {
+      std::cout << describe_parameters(params_json);
+    } else {
+      for (std::size_t i = 0; i < stage_subs.size(); ++i)
+        if (stage_subs[i].first->parsed()) {
+          finish_pipeline_args(*stage_args[i], stage_subs[i].second, argc, argv);
+          run_pipeline_command(stage_args[i]->command);
+        }
+    }
+  } catch (const Error& e) {
+    std::cerr << "psmesh: error: " << e.what() << "\n";
+    return e.exit_code();
+  } catch (const std::bad_alloc&) {
+    std::cerr << "psmesh: error: out of memory\n";
+    return static_cast<int>(ExitCode::Internal);
+  } catch (const std::exception& e) {
+    std::cerr << "psmesh: internal error: " << e.what() << "\n";
+    return static_cast<int>(ExitCode::Internal);
+  }
+  return 0;
+}
+
+}  // namespace psm::cli

@@ -1,0 +1,121 @@
+#include "pipeline/cli/commands.h"
+
+#include <csignal>
+#include <sstream>
+
+#include "pipeline/errors.h"
+#include "pipeline/report.h"
+#include "pipeline/runner.h"
+#include "pipeline/staged_output.h"
+#include "stages/registry.h"
+
+namespace psm::cli {
+namespace {
+
+std::atomic<bool> g_cancel{false};
+
+extern "C" void on_signal(int sig) {
+  g_cancel.store(true);
+  std::signal(sig, SIG_DFL);  // a second signal ends the process at once
+}
+
+std::string default_text(const Param& p) {
+  const auto v = p.get();
+  return v.is_string() ? v.get<std::string>() : v.dump();
+}
+
+}  // namespace
+
+const std::atomic<bool>* cancel_flag() { return &g_cancel; }
+
+void install_signal_handlers() {
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+}
+
+void run_pipeline_command(const PipelineCommand& command) {
+  PipelineData data;
+  for (const auto& f : command.config_files) load_config_file(data.config, f);
+  for (const auto& o : command.overrides) apply_override(data.config, o);
+  data.inputs = command.inputs;
+
+  Console console(command.progress);
+  StagedOutput out(command.output_dir);  // fails early when the folder is not writable
+  const auto owned = stages_up_to(command.last_stage);
+  std::vector<const Stage*> stages;
+  for (const auto& s : owned) stages.push_back(s.get());
+
+  RunReport run;
+  run_stages(stages, data, out.staging_dir(), console, cancel_flag(), run);
+
+  std::vector<InputRecord> inputs{describe_input("exam", data.inputs.exam)};
+  for (const auto& f : data.inputs.seed_files) inputs.push_back(describe_input("seeds", f));
+  for (const auto& f : command.config_files) inputs.push_back(describe_input("config", f));
+  nlohmann::json cmd = {{"argv", command.argv}, {"seed_args", data.inputs.seed_args},
+                        {"seed_arg_frame", data.inputs.seed_arg_frame == Frame::RAS ? "RAS" : "LPS"}};
+  write_json(make_report(run, data.config, inputs, cmd), out.staging_dir() / "report.json");
+  out.commit();
+  std::ostringstream s;
+  s.precision(2);
+  s << std::fixed << "wrote " << out.final_dir().string() << " in " << run.wall_s << " s (peak memory "
+    << run.peak_rss_mb << " MiB)";
+  console.info(s.str());
+}
+
+void run_phantom_command(const PhantomOptions& options, const std::filesystem::path& output_dir,
+                         ProgressStyle progress) {
+  Console console(progress);
+  StagedOutput out(output_dir);
+  console.info("building the phantom ...");
+  const Phantom phantom = make_phantom(options);
+  write_phantom(phantom, out.staging_dir());
+  RunReport run;
+  run.status = "ok";
+  nlohmann::json cmd = {{"argv", {"psmesh", "phantom"}},
+                        {"phantom", {{"size", options.size},
+                                     {"spacing_mm", options.spacing_mm},
+                                     {"noise_sigma_hu", options.noise_sigma_hu},
+                                     {"seed", options.seed},
+                                     {"supersampling", options.supersampling}}}};
+  write_json(make_report(run, Config{}, {}, cmd), out.staging_dir() / "report.json");
+  out.commit();
+  console.info("wrote the phantom sample to " + out.final_dir().string());
+}
+
+void run_demo_command(const std::filesystem::path& output_dir, ProgressStyle progress) {
+  const auto sample = output_dir / "sample";
+  run_phantom_command(PhantomOptions{}, sample, progress);
+  PipelineCommand c;
+  c.last_stage = pipeline_stages().back()->name();
+  c.inputs.exam = sample / "phantom.nii.gz";
+  c.inputs.seed_files = {sample / "liver_seeds.mrk.json"};
+  c.output_dir = output_dir / "result";
+  c.progress = progress;
+  c.argv = {"psmesh", "demo", output_dir.string()};
+  run_pipeline_command(c);
+}
+
+std::string describe_parameters(bool as_json) {
+  Config config;
+  if (as_json) {
+    nlohmann::json out = nlohmann::json::array();
+    for (auto& g : config.groups())
+      for (auto& p : g.params)
+        out.push_back({{"key", g.name + "." + p.key},
+                       {"default", p.get()},
+                       {"unit", p.unit},
+                       {"allowed", p.range_text()},
+                       {"doc", p.doc}});
+    return out.dump(2) + "\n";
+  }
+  std::ostringstream s;
+  for (auto& g : config.groups()) {
+    s << g.name << ": " << g.doc << "\n";
+    for (auto& p : g.params)
+      s << "  " << g.name << "." << p.key << " = " << default_text(p) << (p.unit.empty() ? "" : " " + p.unit)
+        << "  (" << p.range_text() << ")\n      " << p.doc << "\n";
+  }
+  return s.str();
+}
+
+}  // namespace psm::cli

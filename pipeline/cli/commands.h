@@ -1,0 +1,41 @@
+#pragma once
+// The CLI's commands as functions of parsed arguments (no CLI11 here), so tests and the API can call them too.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/console.h"
+#include "pipeline/pipeline_data.h"
+#include "samples/phantom.h"
+
+namespace psm::cli {
+
+struct PipelineCommand {
+  std::string last_stage;                  //!< "ingest", "preprocess", ... (run = the last stage)
+  PipelineInputs inputs;
+  std::filesystem::path output_dir;
+  std::vector<std::filesystem::path> config_files;
+  std::vector<std::string> overrides;      //!< "group.key=value", applied after the config files
+  ProgressStyle progress = ProgressStyle::Auto;
+  std::vector<std::string> argv;           //!< for report.json
+};
+
+//! Builds the configuration (defaults, then files, then overrides), runs the stages into a staging folder, writes
+//! report.json and moves the folder into place. \throw psm::Error subclasses.
+void run_pipeline_command(const PipelineCommand& command);
+
+//! Writes the phantom sample folder (atomically). \throw psm::Error subclasses.
+void run_phantom_command(const PhantomOptions& options, const std::filesystem::path& output_dir,
+                         ProgressStyle progress);
+
+//! The README's demo: phantom into DIR/sample, the whole pipeline on its liver seeds into DIR/result.
+void run_demo_command(const std::filesystem::path& output_dir, ProgressStyle progress);
+
+//! Text table (or JSON) of every parameter with default, unit, range and documentation.
+std::string describe_parameters(bool as_json);
+
+//! Cancel flag set by SIGINT/SIGTERM once install_signal_handlers() ran.
+const std::atomic<bool>* cancel_flag();
+void install_signal_handlers();
+
+}  // namespace psm::cli

@@ -1,0 +1,117 @@
+#include "pipeline/config.h"
+
+#include <algorithm>
+#include <fstream>
+
+#include "pipeline/errors.h"
+
+namespace psm {
+namespace {
+
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j)
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+void flatten(const nlohmann::json& node, const std::string& prefix, std::vector<std::pair<std::string, nlohmann::json>>& out) {
+  for (auto it = node.begin(); it != node.end(); ++it) {
+    const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
+    if (it->is_object())
+      flatten(*it, key, out);
+    else
+      out.emplace_back(key, *it);
+  }
+}
+
+}  // namespace
+
+std::vector<ParamGroup> Config::groups() {
+  return {
+      {"ingest", "exam and seed input", ingest.params()},
+      {"preprocess.crop", "region of interest around the seeds", preprocess.crop.params()},
+      {"preprocess.resample", "isotropic resampling (trilinear)", preprocess.resample.params()},
+      {"preprocess.smooth", "edge-preserving smoothing", preprocess.smooth.params()},
+      {"output", "intermediate files written into the output folder", output.params()},
+  };
+}
+
+Param find_param(Config& config, const std::string& full_key) {
+  std::vector<std::string> all;
+  for (auto& g : config.groups())
+    for (auto& p : g.params) {
+      const std::string key = g.name + "." + p.key;
+      if (key == full_key) return p;
+      all.push_back(key);
+    }
+  std::sort(all.begin(), all.end(), [&](const std::string& a, const std::string& b) {
+    return edit_distance(a, full_key) < edit_distance(b, full_key);
+  });
+  std::string hint;
+  if (!all.empty() && edit_distance(all[0], full_key) <= std::max<std::size_t>(3, full_key.size() / 3))
+    hint = "; did you mean '" + all[0] + "'?";
+  throw ConfigError("unknown parameter '" + full_key + "'" + hint + " (psmesh params lists them all)");
+}
+
+void apply_config_json(Config& config, const nlohmann::json& doc, const std::string& source) {
+  if (!doc.is_object()) throw ConfigError(source + ": the configuration must be a JSON object");
+  std::vector<std::pair<std::string, nlohmann::json>> items;
+  flatten(doc, "", items);
+  for (const auto& [key, value] : items) {
+    try {
+      find_param(config, key).set(value, key);
+    } catch (const ConfigError& e) {
+      throw ConfigError(source + ": " + e.what());
+    }
+  }
+}
+
+void load_config_file(Config& config, const std::filesystem::path& file) {
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) throw InputNotFound("config file not found: " + file.string());
+  std::ifstream in(file);
+  if (!in) throw IoError("cannot open config file: " + file.string());
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(in, nullptr, true, /*ignore_comments=*/true);
+  } catch (const nlohmann::json::exception& e) {
+    throw ConfigError("config file " + file.string() + " is not valid JSON: " + e.what());
+  }
+  apply_config_json(config, doc, "config file " + file.string());
+}
+
+void apply_override(Config& config, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw ConfigError("--set '" + assignment + "': expected group.key=value, e.g. preprocess.smooth.iterations=3");
+  const std::string key = assignment.substr(0, eq);
+  find_param(config, key).set_from_string(assignment.substr(eq + 1), key);
+}
+
+nlohmann::json config_to_json(const Config& config) {
+  Config copy = config;
+  // "preprocess.smooth" nests as {"preprocess": {"smooth": {...}}}, the shape config files use.
+  nlohmann::json nested = nlohmann::json::object();
+  for (auto& g : copy.groups()) {
+    std::string pointer;
+    std::string part;
+    for (char c : g.name + ".") {
+      if (c == '.') {
+        pointer += "/" + part;
+        part.clear();
+      } else {
+        part += c;
+      }
+    }
+    for (auto& p : g.params) nested[nlohmann::json::json_pointer(pointer + "/" + p.key)] = p.get();
+  }
+  return nested;
+}
+
+}  // namespace psm

@@ -1,0 +1,35 @@
+#pragma once
+// What flows between stages: the run's inputs and configuration, and each stage's results (empty until it ran).
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/config.h"
+#include "pipeline/seeds.h"
+#include "pipeline/volume.h"
+
+namespace psm {
+
+struct PipelineInputs {
+  std::filesystem::path exam;                   //!< file or DICOM folder
+  std::vector<std::filesystem::path> seed_files;  //!< .mrk.json or .csv
+  std::vector<std::string> seed_args;           //!< "organ:x,y,z"
+  Frame seed_arg_frame = Frame::LPS;            //!< frame of seed_args (and of CSV rows without a frame)
+  std::optional<std::string> organ;             //!< overrides the organ name of seed files
+};
+
+struct PipelineData {
+  Config config;
+  PipelineInputs inputs;
+
+  // ingest
+  std::optional<Exam> exam;
+  SeedSet seeds;
+
+  // preprocess: the work volume (cropped, isotropic, smoothed) in the exam's LPS frame
+  std::optional<Volume> work_volume;
+  IndexBox work_roi_in_exam;
+};
+
+}  // namespace psm

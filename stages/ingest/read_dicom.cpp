@@ -1,0 +1,431 @@
+// DICOM series reading. GDCM's Scanner reads the header tags of every file (it stops before the pixel data); psmesh
+// groups, checks and sorts the slices itself, then decodes each slice's pixels once with gdcm::ImageReader and applies
+// the slice's rescale slope/intercept. The geometry is built the way ITK's GDCMImageIO + ImageSeriesReader build it
+// (orthogonalised IOP, origin at the first slice along the normal), with the median slice step as spacing[2].
+#include <gdcmImageReader.h>
+#include <gdcmScanner.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "pipeline/errors.h"
+#include "pipeline/geometry.h"
+#include "stages/ingest/read_exam.h"
+
+namespace psm {
+namespace {
+
+namespace fs = std::filesystem;
+
+const gdcm::Tag kModality(0x0008, 0x0060), kManufacturer(0x0008, 0x0070), kSeriesDescription(0x0008, 0x103e),
+    kPatientId(0x0010, 0x0020), kStudyUid(0x0020, 0x000d), kSeriesUid(0x0020, 0x000e), kPosition(0x0020, 0x0032),
+    kOrientation(0x0020, 0x0037), kFrames(0x0028, 0x0008), kRows(0x0028, 0x0010), kColumns(0x0028, 0x0011),
+    kPixelSpacing(0x0028, 0x0030), kIntercept(0x0028, 0x1052), kSlope(0x0028, 0x1053);
+
+//! Header of one DICOM image file, as far as psmesh needs it.
+struct SliceHeader {
+  fs::path file;
+  std::string modality, manufacturer, description, patient_id, study_uid, series_uid;
+  std::string position, orientation, pixel_spacing;  //!< raw DS strings ("" when absent)
+  long frames = 1, rows = 0, columns = 0;
+  double slope = 1.0, intercept = 0.0;
+};
+
+struct ScanResult {
+  std::size_t dicom_files = 0;                             //!< any readable DICOM file, images or not
+  std::map<std::string, std::vector<SliceHeader>> series;  //!< image files by SeriesInstanceUID
+};
+
+std::string trim(const char* s) {
+  if (!s) return {};
+  std::string v(s);
+  const auto first = v.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) return {};
+  const auto last = v.find_last_not_of(" \t\r\n");
+  return v.substr(first, last - first + 1);
+}
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s.precision(6);
+  s << v;
+  return s.str();
+}
+
+//! Backslash-separated decimal string ("1\0\0") with exactly `count` values, or throws InvalidDicom.
+std::vector<double> parse_ds(const std::string& text, std::size_t count, const char* tag_name, const fs::path& file) {
+  std::vector<double> values;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, '\\')) {
+    const std::string t = trim(item.c_str());
+    char* end = nullptr;
+    const double v = std::strtod(t.c_str(), &end);
+    if (t.empty() || end != t.c_str() + t.size() || !std::isfinite(v))
+      throw InvalidDicom("malformed " + std::string(tag_name) + " '" + text + "' in " + file.string());
+    values.push_back(v);
+  }
+  if (values.size() != count)
+    throw InvalidDicom(std::string(tag_name) + " '" + text + "' in " + file.string() + " has " +
+                       std::to_string(values.size()) + " values, expected " + std::to_string(count));
+  return values;
+}
+
+double parse_number(const std::string& text, double fallback) {
+  if (text.empty()) return fallback;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  return (end == text.c_str() || !std::isfinite(v)) ? fallback : v;
+}
+
+ScanResult scan_folder(const fs::path& folder) {
+  std::error_code ec;
+  if (!fs::exists(folder, ec)) throw InputNotFound("DICOM folder " + folder.string() + " does not exist");
+  if (!fs::is_directory(folder, ec)) throw IoError(folder.string() + " is not a folder (expected a DICOM series)");
+
+  gdcm::Directory::FilenamesType files;
+  for (auto it = fs::recursive_directory_iterator(folder, fs::directory_options::skip_permission_denied, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
+    if (it->is_regular_file(ec)) files.push_back(it->path().string());
+  if (ec) throw IoError("cannot list DICOM folder " + folder.string() + ": " + ec.message());
+  std::sort(files.begin(), files.end());
+
+  gdcm::Scanner scanner;
+  for (const gdcm::Tag& t : {kModality, kManufacturer, kSeriesDescription, kPatientId, kStudyUid, kSeriesUid, kPosition,
+                             kOrientation, kFrames, kRows, kColumns, kPixelSpacing, kIntercept, kSlope})
+    scanner.AddTag(t);
+  ScanResult result;
+  if (files.empty() || !scanner.Scan(files)) return result;
+
+  for (const std::string& name : files) {
+    if (!scanner.IsKey(name.c_str())) continue;
+    ++result.dicom_files;
+    auto get = [&](const gdcm::Tag& t) { return trim(scanner.GetValue(name.c_str(), t)); };
+    SliceHeader h;
+    h.series_uid = get(kSeriesUid);
+    h.rows = std::lround(parse_number(get(kRows), 0));
+    h.columns = std::lround(parse_number(get(kColumns), 0));
+    if (h.rows <= 0 || h.columns <= 0) continue;  // DICOMDIR, SR, RTSTRUCT, ...: no pixels
+    h.file = name;
+    h.modality = get(kModality);
+    h.manufacturer = get(kManufacturer);
+    h.description = get(kSeriesDescription);
+    h.patient_id = get(kPatientId);
+    h.study_uid = get(kStudyUid);
+    h.position = get(kPosition);
+    h.orientation = get(kOrientation);
+    h.pixel_spacing = get(kPixelSpacing);
+    h.frames = std::lround(parse_number(get(kFrames), 1));
+    h.slope = parse_number(get(kSlope), 1.0);
+    h.intercept = parse_number(get(kIntercept), 0.0);
+    result.series[h.series_uid].push_back(std::move(h));
+  }
+  return result;
+}
+
+void require_images(const ScanResult& scan, const fs::path& folder) {
+  if (scan.dicom_files == 0) throw InvalidDicom("no DICOM files in " + folder.string());
+  if (scan.series.empty())
+    throw InvalidDicom("no DICOM image files in " + folder.string() + " (" + std::to_string(scan.dicom_files) +
+                       " DICOM files without pixel data)");
+}
+
+//! Anonymised exports may blank the SeriesInstanceUID; their files form one series with an empty UID.
+std::string series_label(const std::string& uid) { return uid.empty() ? "(no SeriesInstanceUID)" : uid; }
+
+std::vector<DicomSeriesInfo> summarise(const ScanResult& scan) {
+  std::vector<DicomSeriesInfo> out;
+  for (const auto& [uid, slices] : scan.series)
+    out.push_back({uid, slices.front().modality, slices.front().description, static_cast<std::int64_t>(slices.size())});
+  return out;
+}
+
+std::string describe(const std::vector<DicomSeriesInfo>& series) {
+  std::string s;
+  for (const auto& info : series) {
+    if (!s.empty()) s += "; ";
+    s += series_label(info.series_instance_uid) + " (" + (info.modality.empty() ? "no modality" : info.modality) +
+         ", '" + info.description + "', " + std::to_string(info.file_count) + " files)";
+  }
+  return s;
+}
+
+const std::vector<SliceHeader>& pick_series(const ScanResult& scan, const fs::path& folder, const std::string& uid) {
+  require_images(scan, folder);
+  if (uid.empty()) {
+    if (scan.series.size() == 1) return scan.series.begin()->second;
+    throw InvalidDicom(folder.string() + " holds " + std::to_string(scan.series.size()) +
+                       " DICOM series; pass --series UID to pick one: " + describe(summarise(scan)));
+  }
+  const auto it = scan.series.find(uid);
+  if (it == scan.series.end())
+    throw InvalidDicom("DICOM series '" + uid + "' is not in " + folder.string() +
+                       "; available: " + describe(summarise(scan)));
+  return it->second;
+}
+
+Vec3 normalised(const Vec3& v) { return (1.0 / norm(v)) * v; }
+
+//! A slice of the chosen series with its parsed geometry.
+struct Slice {
+  const SliceHeader* header = nullptr;
+  Vec3 position{};
+  double along_normal = 0.0;  //!< position projected on the slice normal, mm
+};
+
+//! Rejects multi-frame files, modalities other than CT/MR and single-slice series.
+void check_files(const std::vector<SliceHeader>& files) {
+  const SliceHeader& first = files.front();
+  const std::string uid = series_label(first.series_uid);
+  for (const SliceHeader& h : files)
+    if (h.frames > 1)
+      throw InvalidDicom("multi-frame DICOM file " + h.file.string() + " (NumberOfFrames " + std::to_string(h.frames) +
+                         ") in DICOM series " + uid + ": psmesh reads series of single-frame slices only");
+  for (const SliceHeader& h : files) {
+    if (h.modality != "CT" && h.modality != "MR")
+      throw InvalidDicom("DICOM series " + uid + " has modality '" + h.modality + "' (file " + h.file.string() +
+                         "); psmesh reads CT and MR only");
+    if (h.modality != first.modality)
+      throw InvalidDicom("DICOM series " + uid + " mixes modalities " + first.modality + " and " + h.modality);
+  }
+  if (files.size() < 2)
+    throw InvalidExam("DICOM series " + uid + " has a single slice (" + first.file.string() +
+                      "): a 3-D volume needs at least 2 slices");
+}
+
+std::vector<double> required_ds(const SliceHeader& h, const std::string& value, std::size_t count, const char* name) {
+  if (value.empty()) throw InvalidDicom("missing " + std::string(name) + " in " + h.file.string());
+  return parse_ds(value, count, name, h.file);
+}
+
+//! Checks that all slices share size, orientation and pixel spacing and sorts them along the slice normal. Fills
+//! everything of `grid` but spacing_mm[2].
+std::vector<Slice> stack_slices(const std::vector<SliceHeader>& files, Grid& grid) {
+  const SliceHeader& first = files.front();
+  const std::string uid = series_label(first.series_uid);
+  const char* kIop = "Image Orientation (Patient) (0020,0037)";
+  const char* kIpp = "Image Position (Patient) (0020,0032)";
+  const char* kPs = "Pixel Spacing (0028,0030)";
+  const std::vector<double> iop = required_ds(first, first.orientation, 6, kIop);
+  const std::vector<double> ps = required_ds(first, first.pixel_spacing, 2, kPs);
+  const Vec3 row{iop[0], iop[1], iop[2]}, col{iop[3], iop[4], iop[5]};
+  if (!(norm(row) > 0.5 && norm(col) > 0.5) || std::abs(dot(normalised(row), normalised(col))) > 1e-3)
+    throw InvalidDicom("Image Orientation (Patient) '" + first.orientation + "' in " + first.file.string() +
+                       " is not two orthogonal unit vectors");
+  // Orthogonalised as itk::GDCMImageIO does, so psmesh's grid equals ITK's.
+  const Vec3 normal = normalised(cross(row, col));
+  const Vec3 row_dir = normalised(cross(col, normal));
+  const Vec3 col_dir = cross(normal, row_dir);
+
+  std::vector<Slice> slices;
+  for (const SliceHeader& h : files) {
+    if (h.rows != first.rows || h.columns != first.columns)
+      throw InvalidDicom("DICOM series " + uid + " mixes slice sizes: " + std::to_string(first.columns) + "x" +
+                         std::to_string(first.rows) + " in " + first.file.string() + " and " +
+                         std::to_string(h.columns) + "x" + std::to_string(h.rows) + " in " + h.file.string());
+    const auto o = required_ds(h, h.orientation, 6, kIop);
+    for (int c = 0; c < 6; ++c)
+      if (std::abs(o[c] - iop[c]) > 1e-4)
+        throw InvalidDicom("inconsistent slice orientation in DICOM series " + uid + ": '" + first.orientation +
+                           "' in " + first.file.string() + " but '" + h.orientation + "' in " + h.file.string());
+    const auto p = required_ds(h, h.pixel_spacing, 2, kPs);
+    if (std::abs(p[0] - ps[0]) > 1e-4 * ps[0] || std::abs(p[1] - ps[1]) > 1e-4 * ps[1])
+      throw InvalidDicom("inconsistent Pixel Spacing in DICOM series " + uid + ": '" + first.pixel_spacing + "' in " +
+                         first.file.string() + " but '" + h.pixel_spacing + "' in " + h.file.string());
+    const auto q = required_ds(h, h.position, 3, kIpp);
+    const Vec3 pos{q[0], q[1], q[2]};
+    slices.push_back({&h, pos, dot(normal, pos)});
+  }
+  std::stable_sort(slices.begin(), slices.end(),
+                   [](const Slice& a, const Slice& b) { return a.along_normal < b.along_normal; });
+
+  grid.size = {first.columns, first.rows, static_cast<std::int64_t>(slices.size())};
+  grid.origin_mm = slices.front().position;
+  grid.spacing_mm = {ps[1], ps[0], 0.0};  // Pixel Spacing is (between rows, between columns)
+  for (int r = 0; r < 3; ++r) grid.direction[r] = {row_dir[r], col_dir[r], normal[r]};
+  return slices;
+}
+
+double median(std::vector<double> v) {
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  if (v.size() % 2 == 1) return *mid;
+  return 0.5 * (*mid + *std::max_element(v.begin(), mid));
+}
+
+//! Rejects duplicate positions, gantry tilt, missing slices and uneven steps; returns the median slice step (mm).
+double check_stacking(const std::vector<Slice>& slices, const Vec3& normal, const IngestOptions& options,
+                      const std::string& uid) {
+  for (std::size_t k = 1; k < slices.size(); ++k)
+    if (slices[k].along_normal - slices[k - 1].along_normal < 1e-3)
+      throw InvalidDicom("duplicate slice position " + fmt(slices[k].along_normal) +
+                         " mm along the slice normal in DICOM series " + uid + ": " +
+                         slices[k - 1].header->file.string() + " and " + slices[k].header->file.string() +
+                         " (several acquisitions or echoes in one series?)");
+
+  const Vec3 advance = slices.back().position - slices.front().position;
+  const double cos_tilt = std::clamp(dot(normal, advance) / norm(advance), -1.0, 1.0);
+  const double tilt_deg = std::acos(cos_tilt) * 180.0 / std::numbers::pi;
+  if (tilt_deg > options.max_gantry_tilt_deg)
+    throw InvalidDicom("gantry tilt in DICOM series " + uid + ": slice positions advance at " + fmt(tilt_deg) +
+                       " deg to the slice normal (limit max_gantry_tilt_deg = " + fmt(options.max_gantry_tilt_deg) +
+                       "); resample the series to an untilted grid first");
+
+  std::vector<double> steps;
+  for (std::size_t k = 1; k < slices.size(); ++k) steps.push_back(slices[k].along_normal - slices[k - 1].along_normal);
+  const double step = median(steps);
+  for (std::size_t k = 0; k < steps.size(); ++k) {
+    if (std::abs(steps[k] - step) <= options.slice_step_tolerance_rel * step) continue;
+    const bool gap = steps[k] > 1.5 * step;
+    const std::string what =
+        gap ? "missing slice(s) (about " + std::to_string(std::lround(steps[k] / step) - 1) + " missing)"
+            : "uneven slice steps";
+    throw InvalidDicom(what + " in DICOM series " + uid + ": step " + fmt(steps[k]) + " mm between slice positions " +
+                       fmt(slices[k].along_normal) + " and " + fmt(slices[k + 1].along_normal) +
+                       " mm along the slice normal (" + slices[k].header->file.filename().string() + ", " +
+                       slices[k + 1].header->file.filename().string() + "), expected " + fmt(step) +
+                       " mm (median step, tolerance " + fmt(100.0 * options.slice_step_tolerance_rel) + "%)");
+  }
+  return step;
+}
+
+const char* scalar_name(gdcm::PixelFormat::ScalarType t) {
+  switch (t) {
+    case gdcm::PixelFormat::INT8:
+      return "int8";
+    case gdcm::PixelFormat::UINT8:
+      return "uint8";
+    case gdcm::PixelFormat::INT12:
+    case gdcm::PixelFormat::INT16:
+      return "int16";
+    case gdcm::PixelFormat::UINT12:
+    case gdcm::PixelFormat::UINT16:
+      return "uint16";
+    case gdcm::PixelFormat::INT32:
+      return "int32";
+    case gdcm::PixelFormat::UINT32:
+      return "uint32";
+    case gdcm::PixelFormat::FLOAT32:
+      return "float32";
+    case gdcm::PixelFormat::FLOAT64:
+      return "float64";
+    default:
+      return nullptr;
+  }
+}
+
+template <class T>
+void rescale_into(const std::vector<char>& buffer, double slope, double intercept, float* out, std::size_t count) {
+  for (std::size_t n = 0; n < count; ++n) {
+    T v;
+    std::memcpy(&v, buffer.data() + n * sizeof(T), sizeof(T));
+    out[n] = static_cast<float>(static_cast<double>(v) * slope + intercept);
+  }
+}
+
+//! Decodes one slice (any transfer syntax GDCM supports) into `out` (columns x rows floats, rescale applied).
+//! Returns the stored pixel type's name.
+std::string read_slice(const SliceHeader& h, float* out, std::size_t count) {
+  gdcm::ImageReader reader;
+  reader.SetFileName(h.file.string().c_str());
+  if (!reader.Read()) throw IoError("cannot read the DICOM image " + h.file.string());
+  const gdcm::Image& image = reader.GetImage();
+  const gdcm::PixelFormat& pf = image.GetPixelFormat();
+  const auto pi = image.GetPhotometricInterpretation();
+  if (pf.GetSamplesPerPixel() != 1 ||
+      (pi != gdcm::PhotometricInterpretation::MONOCHROME1 && pi != gdcm::PhotometricInterpretation::MONOCHROME2))
+    throw InvalidExam("DICOM image " + h.file.string() + " is not greyscale (photometric interpretation " +
+                      std::string(pi.GetString() ? pi.GetString() : "?") + ", " +
+                      std::to_string(pf.GetSamplesPerPixel()) + " samples per pixel)");
+  const char* name = scalar_name(pf.GetScalarType());
+  if (!name)
+    throw InvalidExam("unsupported DICOM pixel format " + std::string(pf.GetScalarTypeAsString()) + " in " +
+                      h.file.string());
+  const unsigned* dims = image.GetDimensions();
+  if (dims[0] != static_cast<unsigned>(h.columns) || dims[1] != static_cast<unsigned>(h.rows))
+    throw InvalidDicom("pixel data of " + h.file.string() + " is " + std::to_string(dims[0]) + "x" +
+                       std::to_string(dims[1]) + " but its header says " + std::to_string(h.columns) + "x" +
+                       std::to_string(h.rows));
+  std::vector<char> buffer(image.GetBufferLength());
+  if (!image.GetBuffer(buffer.data())) throw IoError("cannot decode the DICOM pixel data of " + h.file.string());
+  const std::size_t bytes = buffer.size() / count;
+  if (buffer.size() != bytes * count) throw IoError("unexpected pixel data length in " + h.file.string());
+  const std::string stored = name;
+  auto convert = [&](auto tag) {
+    using T = decltype(tag);
+    if (bytes != sizeof(T)) throw IoError("unexpected pixel data length in " + h.file.string());
+    rescale_into<T>(buffer, h.slope, h.intercept, out, count);
+  };
+  if (stored == "int8")
+    convert(std::int8_t{});
+  else if (stored == "uint8")
+    convert(std::uint8_t{});
+  else if (stored == "int16")
+    convert(std::int16_t{});
+  else if (stored == "uint16")
+    convert(std::uint16_t{});
+  else if (stored == "int32")
+    convert(std::int32_t{});
+  else if (stored == "uint32")
+    convert(std::uint32_t{});
+  else if (stored == "float32")
+    convert(float{});
+  else
+    convert(double{});
+  return stored;
+}
+
+}  // namespace
+
+std::vector<DicomSeriesInfo> list_dicom_series(const std::filesystem::path& folder) {
+  const ScanResult scan = scan_folder(folder);
+  require_images(scan, folder);
+  return summarise(scan);
+}
+
+Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions& options) {
+  const ScanResult scan = scan_folder(folder);
+  const std::vector<SliceHeader>& files = pick_series(scan, folder, options.series_uid);
+
+  check_files(files);
+  const std::string uid = series_label(files.front().series_uid);
+  Exam exam;
+  Grid& grid = exam.image.grid;
+  const std::vector<Slice> slices = stack_slices(files, grid);
+  grid.spacing_mm[2] =
+      check_stacking(slices, {grid.direction[0][2], grid.direction[1][2], grid.direction[2][2]}, options, uid);
+  validate_grid(grid, ("DICOM series " + uid).c_str());
+  exam.image.voxels.resize(static_cast<std::size_t>(grid.voxel_count()));
+  const std::size_t per_slice = static_cast<std::size_t>(grid.size[0] * grid.size[1]);
+  std::string stored;  // the first slice's; each slice is converted with its own pixel format and rescale
+  for (std::size_t k = 0; k < slices.size(); ++k) {
+    const std::string t = read_slice(*slices[k].header, exam.image.voxels.data() + k * per_slice, per_slice);
+    if (k == 0) stored = t;
+  }
+
+  const SliceHeader& first = *slices.front().header;
+  ExamInfo& info = exam.info;
+  info.source_path = folder.string();
+  info.format = "dicom";
+  info.modality = first.modality == "CT" ? Modality::CT : Modality::MR;
+  info.stored_pixel_type = stored;
+  info.rescale_slope = first.slope;  // applied per slice; these are the first slice's
+  info.rescale_intercept = first.intercept;
+  info.series_instance_uid = first.series_uid;
+  info.study_instance_uid = first.study_uid;
+  info.patient_id = first.patient_id;
+  info.manufacturer = first.manufacturer;
+  info.series_description = first.description;
+  info.file_count = static_cast<std::int64_t>(files.size());
+  return exam;
+}
+
+}  // namespace psm

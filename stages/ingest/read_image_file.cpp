@@ -1,0 +1,342 @@
+// Reading NIfTI / NRRD / MetaImage files through ITK into psm::Exam. ITK translation unit (psmesh_itk).
+#include <itkImageFileReader.h>
+#include <itkImageIOFactory.h>
+#include <itkMetaImageIOFactory.h>
+#include <itkNiftiImageIOFactory.h>
+#include <itkNrrdImageIOFactory.h>
+
+#include <algorithm>
+#include <cstring>
+#include <vector>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <mutex>
+#include <sstream>
+
+#include <stdlib.h>
+#include <zlib.h>
+
+#include "pipeline/errors.h"
+#include "stages/ingest/itk_errors.h"
+#include "stages/ingest/itk_volume.h"
+#include "stages/ingest/read_exam.h"
+
+namespace psm {
+namespace {
+
+void register_file_factories() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    itk::NiftiImageIOFactory::RegisterOneFactory();
+    itk::NrrdImageIOFactory::RegisterOneFactory();
+    itk::MetaImageIOFactory::RegisterOneFactory();
+  });
+}
+
+std::string format_of(const itk::ImageIOBase* io) {
+  const std::string name = io->GetNameOfClass();
+  if (name == "NiftiImageIO") return "nifti";
+  if (name == "NrrdImageIO") return "nrrd";
+  if (name == "MetaImageIO") return "metaimage";
+  return name;
+}
+
+std::string lower_extension(const std::filesystem::path& p) {
+  std::string name = p.filename().string();
+  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+  for (const char* ext : {".nii.gz", ".nii", ".nrrd", ".nhdr", ".mha", ".mhd"})
+    if (name.size() >= std::string(ext).size() && name.ends_with(ext)) return ext;
+  return p.extension().string();
+}
+
+void check_readable(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) throw InputNotFound("exam not found: " + file.string());
+  if (!std::filesystem::is_regular_file(file, ec)) throw IoError("exam is not a regular file: " + file.string());
+  std::ifstream probe(file, std::ios::binary);
+  if (!probe) throw IoError("cannot open exam for reading (permissions?): " + file.string());
+  if (std::filesystem::file_size(file, ec) == 0) throw IoError("exam file is empty: " + file.string());
+}
+
+//! ITK's MetaIO and niftilib print diagnostics straight to std::cerr. While a file is read, std::cerr goes into a
+//! buffer instead, so the user sees one psmesh error line (which carries the text when it helps).
+class CerrCapture {
+ public:
+  CerrCapture() : old_(std::cerr.rdbuf(buffer_.rdbuf())) {}
+  ~CerrCapture() { std::cerr.rdbuf(old_); }
+  CerrCapture(const CerrCapture&) = delete;
+  CerrCapture& operator=(const CerrCapture&) = delete;
+  std::string text() const {
+    std::string t = buffer_.str();
+    for (char& c : t)
+      if (c == '\n') c = ' ';
+    return t;
+  }
+
+ private:
+  std::ostringstream buffer_;
+  std::streambuf* old_;
+};
+
+//! niftilib resolves "x.nii.gz" by its base name "x" and takes "x.nii" (or x.hdr/x.img) when that exists too, so a
+//! folder holding both would silently give the other file's voxels. NIfTI files with such a sibling are read
+//! through a symbolic link in a private temporary folder, where no sibling can be found.
+class IsolatedPath {
+ public:
+  explicit IsolatedPath(const std::filesystem::path& file) : path_(file) {
+    const std::string ext = lower_extension(file);
+    if (ext != ".nii.gz" && ext != ".nii") return;
+    std::string base = file.filename().string();
+    base.resize(base.size() - ext.size());
+    bool sibling = false;
+    for (const char* other : {".nii", ".nii.gz", ".hdr", ".img", ".hdr.gz", ".img.gz"})
+      sibling = sibling || (other != ext && std::filesystem::exists(file.parent_path() / (base + other)));
+    if (!sibling) return;
+    std::string templ = (std::filesystem::temp_directory_path() / "psmesh-nifti-XXXXXX").string();
+    if (!::mkdtemp(templ.data())) return;
+    dir_ = templ;
+    std::error_code ec;
+    std::filesystem::create_symlink(std::filesystem::absolute(file), dir_ / ("exam" + ext), ec);
+    if (!ec) path_ = dir_ / ("exam" + ext);
+  }
+  ~IsolatedPath() {
+    std::error_code ec;
+    if (!dir_.empty()) std::filesystem::remove_all(dir_, ec);
+  }
+  IsolatedPath(const IsolatedPath&) = delete;
+  IsolatedPath& operator=(const IsolatedPath&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_, dir_;
+};
+
+//! ITK's NRRD reader replaces a "nan" (unknown) spacing by 1 mm and reads on, which would put the organ in the wrong
+//! place; psmesh refuses unknown, zero or negative spacings and zero-length space directions.
+void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem::path& shown) {
+  const std::string ext = lower_extension(shown);
+  if (ext != ".nrrd" && ext != ".nhdr") return;
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
+  while (std::getline(in, line) && !line.empty() && line != "\r") {
+    const auto colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    const std::string key = line.substr(0, colon);
+    std::string value = line.substr(colon + 1);
+    if (key == "spacings") {
+      std::istringstream vs(value);
+      std::string tok;
+      int axis = 0;
+      while (vs >> tok) {
+        const double v = std::strtod(tok.c_str(), nullptr);
+        if (!std::isfinite(v) || !(v > 0.0))
+          throw InvalidExam("exam has spacing " + tok + " mm along axis " + std::to_string(axis) +
+                            " (must be finite and > 0): " + shown.string());
+        ++axis;
+      }
+    } else if (key == "space directions") {
+      int axis = 0;
+      for (std::size_t open = value.find('('); open != std::string::npos; open = value.find('(', open + 1), ++axis) {
+        const std::size_t close = value.find(')', open);
+        std::string vec = value.substr(open + 1, close - open - 1);
+        for (char& c : vec) c = c == ',' ? ' ' : c;
+        std::istringstream vs(vec);
+        double len2 = 0, x = 0;
+        bool finite = true;
+        std::string tok;
+        while (vs >> tok) x = std::strtod(tok.c_str(), nullptr), finite = finite && std::isfinite(x), len2 += x * x;
+        if (!finite || !(len2 > 0.0))
+          throw InvalidExam("exam has a zero or unknown space direction (spacing) along axis " + std::to_string(axis) +
+                            ": " + shown.string());
+      }
+    }
+  }
+}
+
+//! ImageIO for `file` with its header read and checked before any voxel is allocated.
+itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const std::filesystem::path& shown,
+                                       const char* what) {
+  register_file_factories();
+  auto io = itk::ImageIOFactory::CreateImageIO(file.c_str(), itk::IOFileModeEnum::ReadMode);
+  if (!io)
+    throw IoError(std::string(what) + " is not a readable NIfTI, NRRD or MetaImage file (" + lower_extension(shown) +
+                  "): " + shown.string());
+  io->SetFileName(file.string());
+  check_nrrd_spacing(file, shown);
+  try {
+    io->ReadImageInformation();
+  } catch (const itk::ExceptionObject& e) {
+    throw IoError(std::string(what) + " header cannot be read: " + shown.string() + ": " + itk_bridge::one_line(e));
+  }
+  const unsigned dims = io->GetNumberOfDimensions();
+  if (dims < 3) {
+    std::ostringstream s;
+    s << what << " is a " << dims << "-D image, psmesh needs a 3-D volume: " << shown.string();
+    throw InvalidExam(s.str());
+  }
+  for (unsigned a = 3; a < dims; ++a)
+    if (io->GetDimensions(a) > 1)
+      throw InvalidExam(std::string(what) + " is " + std::to_string(dims) + "-D with " +
+                        std::to_string(io->GetDimensions(a)) + " samples along axis " + std::to_string(a) +
+                        " (time series?): psmesh needs one 3-D volume: " + shown.string());
+  if (io->GetNumberOfComponents() != 1)
+    throw InvalidExam(std::string(what) + " has " + std::to_string(io->GetNumberOfComponents()) +
+                      " components per voxel, psmesh needs scalar voxels: " + shown.string());
+  for (unsigned a = 0; a < 3; ++a) {
+    const double sp = io->GetSpacing(a);
+    if (!std::isfinite(sp) || !(sp > 0.0)) {
+      std::ostringstream s;
+      s << what << " has spacing " << sp << " mm along axis " << a << " (must be finite and > 0): " << shown.string();
+      throw InvalidExam(s.str());
+    }
+    if (io->GetDimensions(a) < 1) throw InvalidExam(std::string(what) + " has an empty axis: " + shown.string());
+  }
+  return io;
+}
+
+//! niftilib fills a short read with whatever the buffer held, so truncated NIfTI files are caught here: the file (or
+//! its decompressed stream) must hold vox_offset + the voxel bytes the header announces.
+void check_nifti_length(const std::filesystem::path& file, const std::filesystem::path& shown, itk::ImageIOBase* io) {
+  const std::string ext = lower_extension(shown);
+  if (ext != ".nii" && ext != ".nii.gz") return;
+  gzFile gz = gzopen(file.c_str(), "rb");  // reads plain files as they are, too
+  if (!gz) throw IoError("cannot open " + shown.string());
+  std::vector<char> head(352);
+  const int got = gzread(gz, head.data(), static_cast<unsigned>(head.size()));
+  float vox_offset = 352.f;
+  if (got >= 112) std::memcpy(&vox_offset, head.data() + 108, sizeof vox_offset);
+  if (!(vox_offset >= 348.f && vox_offset < 1e9f)) vox_offset = 352.f;  // byte-swapped or odd: trust ITK's checks
+  const std::uint64_t need = static_cast<std::uint64_t>(vox_offset) + io->GetImageSizeInBytes();
+  std::uint64_t have = got > 0 ? static_cast<std::uint64_t>(got) : 0;
+  if (ext == ".nii") {
+    std::error_code ec;
+    have = std::filesystem::file_size(file, ec);
+  } else {
+    std::vector<char> buf(1 << 20);
+    int n = 0;
+    while ((n = gzread(gz, buf.data(), static_cast<unsigned>(buf.size()))) > 0) have += static_cast<std::uint64_t>(n);
+    int err = Z_OK;
+    gzerror(gz, &err);
+    if (n < 0 || err != Z_OK) {
+      gzclose(gz);
+      throw IoError("exam is not a valid gzip stream (truncated or corrupt?): " + shown.string());
+    }
+  }
+  gzclose(gz);
+  if (have < need)
+    throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +
+                  " bytes of image data and header, its header announces " + std::to_string(need));
+}
+
+//! MetaIO, like niftilib, only prints "data not read completely" on a short file; check the sizes from the header.
+void check_metaimage_length(const std::filesystem::path& file, const std::filesystem::path& shown, itk::ImageIOBase* io) {
+  const std::string ext = lower_extension(shown);
+  if (ext != ".mha" && ext != ".mhd") return;
+  std::ifstream in(file, std::ios::binary);
+  std::string line, data_file;
+  bool compressed = false;
+  std::uint64_t compressed_size = 0;
+  while (std::getline(in, line)) {
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) continue;
+    std::string key = line.substr(0, eq), value = line.substr(eq + 1);
+    auto trim = [](std::string& t) {
+      t.erase(0, t.find_first_not_of(" \t\r"));
+      t.erase(t.find_last_not_of(" \t\r") + 1);
+    };
+    trim(key), trim(value);
+    if (key == "CompressedData") compressed = value == "True" || value == "true";
+    if (key == "CompressedDataSize") compressed_size = std::strtoull(value.c_str(), nullptr, 10);
+    if (key == "ElementDataFile") {
+      data_file = value;
+      break;  // the header ends with ElementDataFile
+    }
+  }
+  std::error_code ec;
+  std::uint64_t have = 0;
+  if (data_file == "LOCAL") {
+    const auto header_end = static_cast<std::uint64_t>(in.tellg());
+    const auto size = std::filesystem::file_size(file, ec);
+    have = size > header_end ? size - header_end : 0;
+  } else if (!data_file.empty() && data_file.find(' ') == std::string::npos && data_file != "LIST") {
+    const auto raw = shown.parent_path() / data_file;
+    if (!std::filesystem::exists(raw, ec))
+      throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " does not exist");
+    have = std::filesystem::file_size(raw, ec);
+  } else {
+    return;  // slice lists and patterns: left to MetaIO
+  }
+  const std::uint64_t need = compressed ? compressed_size : io->GetImageSizeInBytes();
+  if (have < need)
+    throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +
+                  " bytes of voxel data, its header announces " + std::to_string(need));
+}
+
+template <class TPixel>
+typename itk::Image<TPixel, 3>::Pointer read_pixels(const std::filesystem::path& file, const std::filesystem::path& shown,
+                                                     itk::ImageIOBase* io, const char* what) {
+  using ImageType = itk::Image<TPixel, 3>;
+  auto reader = itk::ImageFileReader<ImageType>::New();
+  reader->SetFileName(file.string());
+  reader->SetImageIO(io);
+  try {
+    reader->Update();
+  } catch (const itk::ExceptionObject& e) {
+    throw IoError(std::string(what) + " cannot be read (truncated or corrupt?): " + shown.string() + ": " +
+                  itk_bridge::one_line(e));
+  }
+  return reader->GetOutput();
+}
+
+Modality guess_modality(const Volume& v) {
+  // CT stores Hounsfield units, with air at about -1000; MR intensities are non-negative.
+  const float lo = v.voxels.empty() ? 0.f : *std::min_element(v.voxels.begin(), v.voxels.end());
+  return lo < -500.f ? Modality::CT : Modality::MR;
+}
+
+}  // namespace
+
+Exam read_image_file(const std::filesystem::path& given, const IngestOptions& options) {
+  check_readable(given);
+  const IsolatedPath isolated(given);
+  const std::filesystem::path& file = isolated.path();
+  const CerrCapture quiet;
+  auto io = open_checked(file, given, "exam");
+  check_nifti_length(file, given, io.GetPointer());
+  check_metaimage_length(file, given, io.GetPointer());
+  const std::string stored = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
+  auto image = read_pixels<float>(file, given, io.GetPointer(), "exam");
+  Exam exam;
+  exam.image = itk_bridge::from_itk<float>(image.GetPointer());
+  validate_grid(exam.image.grid, ("exam " + given.string()).c_str());
+  for (float v : exam.image.voxels)
+    if (!std::isfinite(v)) throw InvalidExam("exam contains NaN or infinite intensities: " + given.string());
+  exam.info.source_path = given.string();
+  exam.info.format = format_of(io.GetPointer());
+  exam.info.stored_pixel_type = stored;
+  if (options.modality != Modality::Unknown) {
+    exam.info.modality = options.modality;
+    exam.info.modality_source = "option";
+  } else {
+    exam.info.modality = guess_modality(exam.image);
+    exam.info.modality_source = "intensity-heuristic";
+  }
+  return exam;
+}
+
+Mask read_mask(const std::filesystem::path& given) {
+  check_readable(given);
+  const IsolatedPath isolated(given);
+  const std::filesystem::path& file = isolated.path();
+  const CerrCapture quiet;
+  auto io = open_checked(file, given, "mask");
+  check_nifti_length(file, given, io.GetPointer());
+  check_metaimage_length(file, given, io.GetPointer());
+  auto image = read_pixels<std::uint8_t>(file, given, io.GetPointer(), "mask");
+  Mask mask = itk_bridge::from_itk<std::uint8_t>(image.GetPointer());
+  validate_grid(mask.grid, ("mask " + given.string()).c_str());
+  return mask;
+}
+
+}  // namespace psm

@@ -1,0 +1,238 @@
+// Region of interest: the seeds' bounding box plus a margin, grown where a cheap organ estimate reaches its border.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <vector>
+
+#include "pipeline/errors.h"
+#include "stages/preprocess/preprocess.h"
+
+namespace psm {
+
+namespace {
+
+std::int64_t margin_voxels(double margin_mm, double spacing_mm) {
+  return static_cast<std::int64_t>(std::ceil(std::max(0.0, margin_mm) / spacing_mm - 1e-9));
+}
+
+std::string box_text(const IndexBox& b) {
+  std::ostringstream s;
+  s << "[" << b.lo[0] << "," << b.lo[1] << "," << b.lo[2] << ")-[" << b.hi[0] << "," << b.hi[1] << "," << b.hi[2]
+    << ")";
+  return s.str();
+}
+
+//! Which faces of `roi` (lo/hi per axis) the organ estimate touches.
+struct Touch {
+  bool lo[3] = {false, false, false};
+  bool hi[3] = {false, false, false};
+};
+
+//! The ROI on a coarse grid: block means of about kBlockMm (at least 2 voxels) per axis. Averaging brings the noise
+//! down so that an intensity window can separate an organ from neighbours only a few noise sigmas brighter or darker.
+struct Blocks {
+  std::int64_t st[3], nb[3];
+  std::vector<float> mean;
+  std::size_t id(std::int64_t i, std::int64_t j, std::int64_t k) const {
+    return static_cast<std::size_t>(i + nb[0] * (j + nb[1] * k));
+  }
+};
+
+constexpr double kBlockMm = 3.0;
+constexpr double kWindowBallMm = 5.0;
+
+Blocks block_means(const Volume& exam, const IndexBox& roi) {
+  const Grid& g = exam.grid;
+  Blocks b;
+  const double block_mm = std::max(kBlockMm, 2.0 * g.min_spacing_mm());
+  for (int a = 0; a < 3; ++a) {
+    b.st[a] = std::max<std::int64_t>(1, std::llround(block_mm / g.spacing_mm[a]));
+    b.nb[a] = (roi.size(a) + b.st[a] - 1) / b.st[a];
+  }
+  b.mean.assign(static_cast<std::size_t>(b.nb[0] * b.nb[1] * b.nb[2]), 0.0f);
+  const std::int64_t n = roi.size(0);
+  for (std::int64_t k = roi.lo[2]; k < roi.hi[2]; ++k) {  // row by row, in memory order
+    const std::int64_t bk = (k - roi.lo[2]) / b.st[2];
+    for (std::int64_t j = roi.lo[1]; j < roi.hi[1]; ++j) {
+      const float* row = &exam.at(roi.lo[0], j, k);
+      float* dst = b.mean.data() + b.id(0, (j - roi.lo[1]) / b.st[1], bk);
+      for (std::int64_t i = 0, bi = 0; i < n; i += b.st[0], ++bi) {
+        float sum = 0.0f;
+        for (std::int64_t e = i; e < std::min(i + b.st[0], n); ++e) sum += row[e];
+        dst[bi] += sum;
+      }
+    }
+  }
+  for (std::int64_t bk = 0; bk < b.nb[2]; ++bk)
+    for (std::int64_t bj = 0; bj < b.nb[1]; ++bj)
+      for (std::int64_t bi = 0; bi < b.nb[0]; ++bi) {
+        const std::int64_t c[3] = {bi, bj, bk};
+        float count = 1.0f;
+        for (int a = 0; a < 3; ++a) count *= static_cast<float>(std::min(b.st[a], roi.size(a) - c[a] * b.st[a]));
+        b.mean[b.id(bi, bj, bk)] /= count;
+      }
+  return b;
+}
+
+//! Seeded 6-connected flood fill of one organ on the blocks, within the window [p5, p95] (widened by 10 %) of the
+//! block means within kWindowBallMm of its seeds (at least the seeds' own blocks). Returns the faces it touches.
+Touch flood_organ(const Volume& exam, const OrganSeeds& organ, const IndexBox& roi, const Blocks& b) {
+  const Grid& g = exam.grid;
+  Touch touch;
+  std::vector<float> samples;
+  std::vector<std::size_t> queue;
+  std::vector<std::uint8_t> visited(b.mean.size(), 0);
+  for (const Seed& seed : organ.points) {
+    const Vec3 c = g.lps_to_index(seed.lps_mm);
+    std::int64_t sb[3], lo[3], hi[3];
+    bool inside = true;
+    for (int a = 0; a < 3; ++a) {
+      const std::int64_t v = std::llround(c[a]);
+      if (v < roi.lo[a] || v >= roi.hi[a]) inside = false;
+      sb[a] = (v - roi.lo[a]) / b.st[a];
+      const double r = kWindowBallMm / (g.spacing_mm[a] * static_cast<double>(b.st[a]));  // in blocks
+      lo[a] = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::floor(sb[a] - r)));
+      hi[a] = std::min<std::int64_t>(b.nb[a] - 1, static_cast<std::int64_t>(std::ceil(sb[a] + r)));
+    }
+    if (!inside) continue;
+    const std::size_t id = b.id(sb[0], sb[1], sb[2]);
+    if (!visited[id]) {
+      visited[id] = 1;
+      queue.push_back(id);
+    }
+    samples.push_back(b.mean[id]);
+    for (std::int64_t k = lo[2]; k <= hi[2]; ++k)
+      for (std::int64_t j = lo[1]; j <= hi[1]; ++j)
+        for (std::int64_t i = lo[0]; i <= hi[0]; ++i) {
+          // distance between block centres in mm
+          const std::int64_t d[3] = {i - sb[0], j - sb[1], k - sb[2]};
+          double d2 = 0.0;
+          for (int a = 0; a < 3; ++a) {
+            const double mm = static_cast<double>(d[a] * b.st[a]) * g.spacing_mm[a];
+            d2 += mm * mm;
+          }
+          if (d2 > 0.0 && d2 <= kWindowBallMm * kWindowBallMm) samples.push_back(b.mean[b.id(i, j, k)]);
+        }
+  }
+  if (queue.empty()) return touch;
+  auto percentile = [&](double q) {
+    const auto at = static_cast<std::ptrdiff_t>(std::llround(q * static_cast<double>(samples.size() - 1)));
+    std::nth_element(samples.begin(), samples.begin() + at, samples.end());
+    return samples[static_cast<std::size_t>(at)];
+  };
+  const float p5 = percentile(0.05), p95 = percentile(0.95);
+  // 10 % of the spread, plus a hair so that the blocks of a perfectly flat organ stay inside.
+  const float widen = 0.1f * (p95 - p5) + 1e-4f * (std::abs(p5) + std::abs(p95)) + 1e-6f;
+  const float wlo = p5 - widen, whi = p95 + widen;
+
+  const std::int64_t stride[3] = {1, b.nb[0], b.nb[0] * b.nb[1]};
+  for (std::size_t q = 0; q < queue.size(); ++q) {
+    const std::int64_t s = static_cast<std::int64_t>(queue[q]);
+    const std::int64_t c[3] = {s % b.nb[0], (s / b.nb[0]) % b.nb[1], s / (b.nb[0] * b.nb[1])};
+    for (int a = 0; a < 3; ++a) {
+      if (c[a] == 0) touch.lo[a] = true;
+      if (c[a] == b.nb[a] - 1) touch.hi[a] = true;
+      for (int dir = -1; dir <= 1; dir += 2) {
+        if (c[a] + dir < 0 || c[a] + dir >= b.nb[a]) continue;
+        const std::size_t nid = static_cast<std::size_t>(s + dir * stride[a]);
+        if (visited[nid]) continue;
+        const float v = b.mean[nid];
+        if (v < wlo || v > whi) continue;
+        visited[nid] = 1;
+        queue.push_back(nid);
+      }
+    }
+  }
+  return touch;
+}
+
+}  // namespace
+
+IndexBox seed_roi(const Grid& grid, const SeedSet& seeds, double margin_mm) {
+  if (total_seed_count(seeds) == 0) throw InvalidInput("seed_roi: no seeds");
+  Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+          std::numeric_limits<double>::infinity()};
+  Vec3 hi = -1.0 * lo;
+  for (const OrganSeeds& organ : seeds)
+    for (const Seed& seed : organ.points) {
+      const Vec3 c = grid.lps_to_index(seed.lps_mm);
+      if (!all_finite(c)) throw InvalidInput("seed_roi: seed '" + seed.label + "' of " + organ.organ + " is not finite");
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], c[a]);
+        hi[a] = std::max(hi[a], c[a]);
+      }
+    }
+  IndexBox box;
+  for (int a = 0; a < 3; ++a) {
+    const double m = static_cast<double>(margin_voxels(margin_mm, grid.spacing_mm[a]));
+    // Every voxel centre within the margin of the seeds' box, per axis; hi exclusive.
+    // (A hair of tolerance so that seeds placed on voxel centres do not gain a voxel from rounding in lps_to_index.)
+    const double l = std::floor(lo[a] - m + 1e-6), h = std::ceil(hi[a] + m - 1e-6) + 1.0;
+    box.lo[a] = static_cast<std::int64_t>(std::clamp(l, 0.0, static_cast<double>(grid.size[a])));
+    box.hi[a] = static_cast<std::int64_t>(std::clamp(h, 0.0, static_cast<double>(grid.size[a])));
+  }
+  if (box.empty()) throw InvalidInput("seed_roi: the seeds' box " + box_text(box) + " lies outside the grid");
+  return box;
+}
+
+IndexBox grow_roi_to_organ(const Volume& exam, const SeedSet& seeds, IndexBox roi, const CropOptions& options,
+                           int* growth_steps) {
+  if (growth_steps) *growth_steps = 0;
+  const Grid& g = exam.grid;
+  for (int a = 0; a < 3; ++a) {
+    roi.lo[a] = std::clamp<std::int64_t>(roi.lo[a], 0, g.size[a]);
+    roi.hi[a] = std::clamp<std::int64_t>(roi.hi[a], 0, g.size[a]);
+  }
+  if (roi.empty() || options.max_growth_steps <= 0 || total_seed_count(seeds) == 0) return roi;
+  int steps = 0;
+  while (steps < options.max_growth_steps) {
+    const Blocks blocks = block_means(exam, roi);
+    Touch t;
+    for (const OrganSeeds& organ : seeds) {
+      const Touch o = flood_organ(exam, organ, roi, blocks);
+      for (int a = 0; a < 3; ++a) {
+        t.lo[a] = t.lo[a] || o.lo[a];
+        t.hi[a] = t.hi[a] || o.hi[a];
+      }
+    }
+    bool grown = false;
+    for (int a = 0; a < 3; ++a) {
+      const std::int64_t m = std::max<std::int64_t>(1, margin_voxels(options.margin_mm, g.spacing_mm[a]));
+      if (t.lo[a] && roi.lo[a] > 0) {
+        roi.lo[a] = std::max<std::int64_t>(0, roi.lo[a] - m);
+        grown = true;
+      }
+      if (t.hi[a] && roi.hi[a] < g.size[a]) {
+        roi.hi[a] = std::min(g.size[a], roi.hi[a] + m);
+        grown = true;
+      }
+    }
+    if (!grown) break;
+    ++steps;
+  }
+  if (growth_steps) *growth_steps = steps;
+  return roi;
+}
+
+Volume crop(const Volume& in, const IndexBox& box) {
+  for (int a = 0; a < 3; ++a)
+    if (box.lo[a] < 0 || box.hi[a] > in.grid.size[a] || box.size(a) <= 0)
+      throw InvalidInput("crop: box " + box_text(box) + " is empty or not inside the grid of size " +
+                         std::to_string(in.grid.size[0]) + "x" + std::to_string(in.grid.size[1]) + "x" +
+                         std::to_string(in.grid.size[2]));
+  Grid g = in.grid;
+  g.size = {box.size(0), box.size(1), box.size(2)};
+  g.origin_mm = in.grid.index_to_lps(
+      {static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
+  Volume out(g);
+  float* dst = out.voxels.data();
+  for (std::int64_t k = box.lo[2]; k < box.hi[2]; ++k)
+    for (std::int64_t j = box.lo[1]; j < box.hi[1]; ++j) {
+      const float* src = &in.at(box.lo[0], j, k);
+      dst = std::copy(src, src + box.size(0), dst);
+    }
+  return out;
+}
+
+}  // namespace psm

@@ -1,0 +1,27 @@
+#include "stages/registry.h"
+
+#include "pipeline/errors.h"
+#include "stages/ingest/ingest_stage.h"
+#include "stages/preprocess/preprocess_stage.h"
+
+namespace psm {
+
+std::vector<std::unique_ptr<Stage>> pipeline_stages() {
+  std::vector<std::unique_ptr<Stage>> s;
+  s.push_back(std::make_unique<IngestStage>());
+  s.push_back(std::make_unique<PreprocessStage>());
+  return s;
+}
+
+std::vector<std::unique_ptr<Stage>> stages_up_to(const std::string& last) {
+  auto all = pipeline_stages();
+  std::vector<std::unique_ptr<Stage>> out;
+  for (auto& s : all) {
+    const bool stop = s->name() == last;
+    out.push_back(std::move(s));
+    if (stop) return out;
+  }
+  throw UsageError("unknown stage '" + last + "'");
+}
+
+}  // namespace psm

@@ -1,0 +1,36 @@
+find_package(Catch2 2.13 REQUIRED)
+include(Catch)
+
+# Unit and integration tests that need nothing outside the repository.
+file(GLOB PSMESH_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
+add_executable(psmesh_tests main.cpp support/test_support.cpp ${PSMESH_TEST_SOURCES})
+psmesh_target_options(psmesh_tests)
+target_link_libraries(psmesh_tests PRIVATE psmesh_lib Catch2::Catch2 ${ITK_LIBRARIES})
+target_include_directories(psmesh_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(psmesh_tests PRIVATE
+  PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
+  PSMESH_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+add_dependencies(psmesh_tests psmesh)
+catch_discover_tests(psmesh_tests PROPERTIES TIMEOUT 600)
+
+# Tests on the real exams in ../shared/data (or $PSMESH_DATA). Without the folder they are reported as not run
+# (ctest "Disabled"); .ci/run refuses to start without it, so CI always runs them.
+set(PSMESH_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real evaluation cases (see ../shared/data/README.md)")
+get_filename_component(PSMESH_DATA_DIR "${PSMESH_DATA_DIR}" ABSOLUTE)
+file(GLOB PSMESH_DATA_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/data/*.cpp)
+if(EXISTS "${PSMESH_DATA_DIR}/README.md")
+  add_executable(psmesh_data_tests main.cpp support/test_support.cpp ${PSMESH_DATA_TEST_SOURCES})
+  psmesh_target_options(psmesh_data_tests)
+  target_link_libraries(psmesh_data_tests PRIVATE psmesh_lib Catch2::Catch2 ${ITK_LIBRARIES})
+  target_include_directories(psmesh_data_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(psmesh_data_tests PRIVATE
+    PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
+    PSMESH_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp"
+    PSMESH_DATA_DIR="${PSMESH_DATA_DIR}")
+  add_dependencies(psmesh_data_tests psmesh)
+  catch_discover_tests(psmesh_data_tests TEST_PREFIX "data: " PROPERTIES TIMEOUT 900)
+else()
+  message(STATUS "psmesh: ${PSMESH_DATA_DIR} not found; real-exam tests are disabled")
+  add_test(NAME real_exam_tests_need_shared_data COMMAND ${CMAKE_COMMAND} -E false)
+  set_tests_properties(real_exam_tests_need_shared_data PROPERTIES DISABLED TRUE)
+endif()

@@ -1,0 +1,27 @@
+#pragma once
+// Shared helpers for the Catch2 suites: fresh temporary folders, running the psmesh CLI, real-data location.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace psm::test {
+
+//! A fresh, empty folder for one test (under the build tree), removed and recreated on each call.
+std::filesystem::path fresh_dir(const std::string& name);
+
+struct CliResult {
+  int exit_code = -1;
+  std::string out;  //!< stdout
+  std::string err;  //!< stderr
+};
+
+//! Runs the built psmesh executable with `args` (no shell interpretation), capturing stdout and stderr.
+CliResult run_cli(const std::vector<std::string>& args);
+
+//! ../shared/data (compile-time PSMESH_DATA_DIR, or $PSMESH_DATA). Only the data test binary defines it.
+std::filesystem::path data_dir();
+
+//! Whole file as bytes.
+std::string read_file(const std::filesystem::path& file);
+
+}  // namespace psm::test

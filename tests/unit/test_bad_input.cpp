@@ -1,0 +1,203 @@
+// The README's bad-input table, one test per row, through the real CLI: each gets a one-line error naming the
+// problem and its own exit code, nothing crashes, and the previous good output folder is left exactly as it was.
+#include <catch2/catch.hpp>
+
+#include <unistd.h>
+
+#include <fstream>
+
+#include "pipeline/errors.h"
+#include "pipeline/sha256.h"
+#include "stages/ingest/read_exam.h"
+#include "support/test_support.h"
+
+using namespace psm;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Fixture {
+  fs::path dir, exam, seeds, good_out;
+  std::string good_hash;
+};
+
+//! A small CT-like exam (body of 40 HU in air), a seed file, and a good output folder from a successful run.
+const Fixture& fixture() {
+  static Fixture f = [] {
+    Fixture x;
+    x.dir = test::fresh_dir("bad-input-" + std::to_string(::getpid()));  // ctest runs cases in parallel processes
+    Grid g;
+    g.size = {48, 40, 16};
+    g.spacing_mm = {1.0, 1.0, 2.0};
+    g.origin_mm = {-24, -20, 0};
+    Volume v(g, -1000.f);
+    for (std::int64_t k = 2; k < 14; ++k)
+      for (std::int64_t j = 5; j < 35; ++j)
+        for (std::int64_t i = 5; i < 43; ++i) v.at(i, j, k) = 40.f;
+    x.exam = x.dir / "exam.nii.gz";
+    write_volume(v, x.exam, StoredType::Int16);
+    x.seeds = x.dir / "organ_seeds.mrk.json";
+    std::ofstream(x.seeds) << R"({"markups": [{"type": "Fiducial", "coordinateSystem": "LPS", "name": "organ_seeds",
+      "controlPoints": [{"label": "a", "position": [0, 0, 14]}, {"label": "b", "position": [5, 3, 10]}]}]})";
+    x.good_out = x.dir / "good";
+    const auto r = test::run_cli({"run", x.exam.string(), "--seeds", x.seeds.string(), "-o", x.good_out.string(),
+                                  "--quiet", "--preprocess.smooth.iterations", "1"});
+    if (r.exit_code != 0) FAIL("fixture run failed: " << r.err);
+    x.good_hash = sha256_tree(x.good_out);
+    return x;
+  }();
+  return f;
+}
+
+void write_text(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
+
+//! Runs `psmesh run` with `args` into the good output folder and checks the failure contract.
+void expect_failure(std::vector<std::string> args, ExitCode code, const std::string& message_part) {
+  const Fixture& f = fixture();
+  args.insert(args.begin(), "run");
+  args.insert(args.end(), {"-o", f.good_out.string(), "--quiet"});
+  const auto r = test::run_cli(args);
+  INFO("stderr: " << r.err);
+  REQUIRE(r.exit_code == static_cast<int>(code));
+  REQUIRE(r.err.rfind("psmesh: error: ", 0) == 0);
+  REQUIRE(std::count(r.err.begin(), r.err.end(), '\n') == 1);  // one line
+  REQUIRE_THAT(r.err, Catch::Contains(message_part));
+  REQUIRE(sha256_tree(f.good_out) == f.good_hash);  // the previous good asset is untouched
+  for (const auto& e : fs::directory_iterator(f.dir))  // and no staging folder is left behind
+    REQUIRE(e.path().filename().string().find("psmesh-staging") == std::string::npos);
+}
+
+std::string mha_header(const std::string& ndims, const std::string& size, const std::string& spacing) {
+  return "ObjectType = Image\nNDims = " + ndims + "\nDimSize = " + size + "\nElementType = MET_SHORT\nElementSpacing = " +
+         spacing + "\nElementByteOrderMSB = False\nElementDataFile = LOCAL\n";
+}
+
+}  // namespace
+
+TEST_CASE("bad input: missing exam file", "[bad-input]") {
+  expect_failure({(fixture().dir / "nope.nii.gz").string(), "--seeds", fixture().seeds.string()},
+                 ExitCode::InputNotFound, "exam not found");
+}
+
+TEST_CASE("bad input: truncated exam file", "[bad-input]") {
+  const auto& f = fixture();
+  const Volume v = read_exam(f.exam, {}).image;
+  for (const std::string name : {"trunc.nii", "trunc.nii.gz", "trunc.nrrd", "trunc.mha"}) {
+    INFO(name);
+    const auto p = f.dir / name;
+    write_volume(v, p);
+    fs::resize_file(p, fs::file_size(p) * 2 / 3);
+    expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable, "truncated or corrupt");
+  }
+}
+
+TEST_CASE("bad input: unreadable exam file", "[bad-input]") {
+  const auto& f = fixture();
+  if (::geteuid() == 0) {
+    // root reads any file whatever its mode; a folder that is not a DICOM series is the unreadable case here
+    const auto p = f.dir / "empty.nii";
+    write_text(p, "");
+    expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable, "empty");
+  } else {
+    const auto p = f.dir / "locked.nii.gz";
+    fs::copy_file(f.exam, p, fs::copy_options::overwrite_existing);
+    fs::permissions(p, fs::perms::none);
+    expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable, "cannot open");
+  }
+}
+
+TEST_CASE("bad input: wrong format", "[bad-input]") {
+  const auto& f = fixture();
+  write_text(f.dir / "notes.nii.gz", "this is not an image\n");
+  expect_failure({(f.dir / "notes.nii.gz").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
+                 "not a readable NIfTI, NRRD or MetaImage file");
+  write_text(f.dir / "photo.jpg", "\xff\xd8\xff\xe0 not really");
+  expect_failure({(f.dir / "photo.jpg").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
+                 "not a readable");
+}
+
+TEST_CASE("bad input: 2-D image", "[bad-input]") {
+  const auto& f = fixture();
+  write_text(f.dir / "slice.mha", mha_header("2", "4 4", "1 1") + std::string(32, '\0'));
+  expect_failure({(f.dir / "slice.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam,
+                 "2-D image, psmesh needs a 3-D volume");
+}
+
+TEST_CASE("bad input: zero, negative and NaN spacing", "[bad-input]") {
+  const auto& f = fixture();
+  for (const std::string bad : {"0", "-1"}) {
+    INFO("spacing " << bad);
+    const auto p = f.dir / ("spacing_" + bad + ".mha");
+    write_text(p, mha_header("3", "4 4 4", "1 " + bad + " 1") + std::string(128, '\0'));
+    expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam, "spacing");
+  }
+  // NRRD can say "nan" for an unknown spacing; MetaImage cannot even parse it
+  for (const std::string bad : {"nan", "0", "-2"}) {
+    INFO("nrrd spacing " << bad);
+    const auto p = f.dir / ("spacing_" + bad + ".nrrd");
+    write_text(p, "NRRD0004\ntype: short\ndimension: 3\nsizes: 4 4 4\nspacings: 1 " + bad +
+                      " 1\nendian: little\nencoding: raw\n\n" + std::string(128, '\0'));
+    expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam, "spacing");
+  }
+}
+
+TEST_CASE("bad input: empty DICOM folder", "[bad-input]") {
+  const auto& f = fixture();
+  fs::create_directories(f.dir / "empty_dicom");
+  expect_failure({(f.dir / "empty_dicom").string(), "--seeds", f.seeds.string()}, ExitCode::InvalidDicom,
+                 "no DICOM files");
+}
+
+TEST_CASE("bad input: seeds outside the volume", "[bad-input]") {
+  expect_failure({fixture().exam.string(), "--seed", "organ:0,0,500"}, ExitCode::InvalidSeeds,
+                 "outside the volume");
+}
+
+TEST_CASE("bad input: seed in air", "[bad-input]") {
+  expect_failure({fixture().exam.string(), "--seed", "organ:-21,-17,14"}, ExitCode::InvalidSeeds, "in air");
+}
+
+TEST_CASE("bad input: NaN seed and malformed seed argument", "[bad-input]") {
+  expect_failure({fixture().exam.string(), "--seed", "organ:nan,0,10"}, ExitCode::InvalidSeeds, "not finite");
+  expect_failure({fixture().exam.string(), "--seed", "organ:1,2"}, ExitCode::InvalidSeeds, "three");
+}
+
+TEST_CASE("bad input: unknown config key", "[bad-input]") {
+  const auto& f = fixture();
+  write_text(f.dir / "typo.json", R"({"preprocess": {"smooth": {"iteratons": 2}}})");
+  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--config", (f.dir / "typo.json").string()},
+                 ExitCode::Config, "unknown parameter 'preprocess.smooth.iteratons'");
+  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--set", "ingest.bogus=1"}, ExitCode::Config,
+                 "unknown parameter 'ingest.bogus'");
+}
+
+TEST_CASE("bad input: out-of-range parameter", "[bad-input]") {
+  const auto& f = fixture();
+  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--preprocess.crop.margin_mm", "-5"},
+                 ExitCode::Config, "'preprocess.crop.margin_mm' = -5.0: out of range (allowed: [0, 1000], unit mm)");
+}
+
+TEST_CASE("bad input: output folder not writable", "[bad-input]") {
+  const auto& f = fixture();
+  std::vector<std::string> args{"run", f.exam.string(), "--seeds", f.seeds.string(), "--quiet", "-o"};
+  fs::path ro = f.dir / "readonly";
+  if (::geteuid() == 0) {
+    ro = "/sys";  // root ignores permission bits; /sys refuses new entries to everyone
+  } else {
+    fs::create_directories(ro);
+    fs::permissions(ro, fs::perms::owner_read | fs::perms::owner_exec);
+  }
+  args.push_back((ro / "asset").string());
+  const auto r = test::run_cli(args);
+  INFO(r.err);
+  REQUIRE(r.exit_code == static_cast<int>(ExitCode::OutputError));
+  REQUIRE_THAT(r.err, Catch::StartsWith("psmesh: error: output folder") && Catch::Contains("not writable"));
+  REQUIRE(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+}
+
+TEST_CASE("bad input: command-line usage errors", "[bad-input]") {
+  const auto r = test::run_cli({"run", fixture().exam.string(), "--no-such-flag"});
+  REQUIRE(r.exit_code == static_cast<int>(ExitCode::Usage));
+  REQUIRE_THAT(r.err, Catch::Contains("usage error"));
+  REQUIRE(test::run_cli({}).exit_code == static_cast<int>(ExitCode::Usage));
+}
