@@ -72,8 +72,8 @@ const std::filesystem::path& nifti_file() {
 Grid sub_grid(const Grid& g, const IndexBox& box) {
   Grid s = g;
   s.size = {box.size(0), box.size(1), box.size(2)};
-  s.origin_mm = g.index_to_lps(
-      {static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
+  s.origin_mm =
+      g.index_to_lps({static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
   return s;
 }
 
@@ -112,8 +112,8 @@ void BM_CropResample(benchmark::State& state) {
   reset_peak_rss();
   double out_mvox = 0.0;
   for (auto _ : state) {
-    const IndexBox roi = grow_roi_to_organ(f.exam.image, f.seeds,
-                                           seed_roi(f.exam.image.grid, f.seeds, crop.margin_mm), crop, nullptr);
+    const IndexBox roi =
+        grow_roi_to_organ(f.exam.image, f.seeds, seed_roi(f.exam.image.grid, f.seeds, crop.margin_mm), crop, nullptr);
     const Grid iso = isotropic_grid(sub_grid(f.exam.image.grid, roi), f.exam.image.grid.min_spacing_mm());
     Volume v = resample_trilinear(f.exam.image, iso);
     out_mvox = static_cast<double>(v.voxels.size()) / 1e6;

@@ -1,1 +1,1 @@
-target_sources(psmesh_lib PRIVATE frames.cpp)
+target_sources(psmesh_lib PRIVATE png.cpp preview.cpp)

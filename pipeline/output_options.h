@@ -9,11 +9,13 @@ namespace psm {
 struct OutputOptions {
   bool write_exam = false;         //!< exam.nii.gz: the exam as read (DICOM converted), LPS geometry
   bool write_work_volume = true;   //!< work_volume.nrrd: cropped, isotropic, smoothed volume the segmentation sees
+  bool write_previews = true;      //!< preview_*.png: QA pictures (orthogonal slices, seeds marked)
 
   std::vector<Param> params() {
     return {flag("write_exam", write_exam, "write exam.nii.gz (the exam as read; DICOM converted to NIfTI)"),
             flag("write_work_volume", write_work_volume,
-                 "write work_volume.nrrd (cropped, isotropic, smoothed volume)")};
+                 "write work_volume.nrrd (cropped, isotropic, smoothed volume)"),
+            flag("write_previews", write_previews, "write preview_*.png QA pictures (orthogonal slices, seeds)")};
   }
 };
 

@@ -1,9 +1,10 @@
 // The preprocessing chain: region of interest on the exam's grid, isotropic resampling of that region, smoothing.
+#include "stages/preprocess/preprocess.h"
+
 #include <algorithm>
 #include <cmath>
 
 #include "pipeline/errors.h"
-#include "stages/preprocess/preprocess.h"
 
 namespace psm {
 
@@ -13,8 +14,8 @@ namespace {
 Grid sub_grid(const Grid& g, const IndexBox& box) {
   Grid s = g;
   s.size = {box.size(0), box.size(1), box.size(2)};
-  s.origin_mm = g.index_to_lps(
-      {static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
+  s.origin_mm =
+      g.index_to_lps({static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
   return s;
 }
 
@@ -25,8 +26,8 @@ bool is_isotropic_at(const Grid& g, double spacing_mm) {
 }
 
 // Rough costs per voxel, in units of one trilinear sample (measured with bench/bench_preprocess on 2 cores).
-constexpr double kCostRoiPerVoxel = 0.15;     // block averaging of the ROI, per growth pass
-constexpr double kCostCopyPerVoxel = 0.1;     // crop without resampling
+constexpr double kCostRoiPerVoxel = 0.15;        // block averaging of the ROI, per growth pass
+constexpr double kCostCopyPerVoxel = 0.1;        // crop without resampling
 constexpr double kCostSmoothPerVoxelIter = 8.0;  // one iteration of curvature/gradient anisotropic diffusion
 
 }  // namespace
@@ -61,8 +62,7 @@ PreprocessResult preprocess(const Exam& exam, const SeedSet& seeds, const Prepro
   const double f1 = w_roi / total, f2 = (w_roi + w_resample) / total;
 
   // 1. Region of interest on the exam's own grid.
-  if (options.crop.enabled)
-    roi = grow_roi_to_organ(image, seeds, roi, options.crop, &result.roi_growth_steps);
+  if (options.crop.enabled) roi = grow_roi_to_organ(image, seeds, roi, options.crop, &result.roi_growth_steps);
   result.roi_in_exam = roi;
   progress.report(f1);
   progress.check_cancel();

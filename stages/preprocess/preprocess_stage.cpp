@@ -1,5 +1,6 @@
 #include "stages/preprocess/preprocess_stage.h"
 
+#include "export/preview.h"
 #include "pipeline/errors.h"
 #include "pipeline/pipeline_data.h"
 #include "stages/ingest/read_exam.h"
@@ -27,6 +28,13 @@ void PreprocessStage::run(PipelineData& data, StageContext& ctx) const {
   if (data.config.output.write_work_volume) {
     write_volume(r.volume, ctx.output_dir() / "work_volume.nrrd");
     ctx.output("work_volume.nrrd");
+  }
+  if (data.config.output.write_previews) {
+    PreviewOptions view;
+    view.auto_window = data.exam->info.modality != Modality::CT;
+    const Seed& first = data.seeds.front().points.front();
+    write_png(render_preview(r.volume, data.seeds, first.lps_mm, view), ctx.output_dir() / "preview_preprocess.png");
+    ctx.output("preview_preprocess.png");
   }
   data.work_volume = std::move(r.volume);
   data.work_roi_in_exam = r.roi_in_exam;

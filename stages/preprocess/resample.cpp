@@ -27,8 +27,8 @@ Grid isotropic_grid(const Grid& in, double spacing_mm) {
     out.spacing_mm[a] = spacing_mm;
     // Both boxes centred on the old box's centre, (size - 1) * spacing / 2 from old voxel 0. When n * new == extent
     // this equals (new - old) / 2, i.e. the outer faces coincide.
-    first_centre_local[a] = 0.5 * (static_cast<double>(in.size[a] - 1) * in.spacing_mm[a] -
-                                   static_cast<double>(n - 1) * spacing_mm);
+    first_centre_local[a] =
+        0.5 * (static_cast<double>(in.size[a] - 1) * in.spacing_mm[a] - static_cast<double>(n - 1) * spacing_mm);
   }
   out.origin_mm = in.origin_mm + mul(in.direction, first_centre_local);
   return out;

@@ -157,7 +157,8 @@ IndexBox seed_roi(const Grid& grid, const SeedSet& seeds, double margin_mm) {
   for (const OrganSeeds& organ : seeds)
     for (const Seed& seed : organ.points) {
       const Vec3 c = grid.lps_to_index(seed.lps_mm);
-      if (!all_finite(c)) throw InvalidInput("seed_roi: seed '" + seed.label + "' of " + organ.organ + " is not finite");
+      if (!all_finite(c))
+        throw InvalidInput("seed_roi: seed '" + seed.label + "' of " + organ.organ + " is not finite");
       for (int a = 0; a < 3; ++a) {
         lo[a] = std::min(lo[a], c[a]);
         hi[a] = std::max(hi[a], c[a]);

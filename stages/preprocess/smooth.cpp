@@ -1,13 +1,13 @@
 // Edge-preserving smoothing with ITK's anisotropic diffusion filters (thesis 3.1). ITK translation unit: no Eigen.
-#include <algorithm>
-#include <cmath>
-#include <thread>
-
 #include <itkCommand.h>
 #include <itkCurvatureAnisotropicDiffusionImageFilter.h>
 #include <itkGradientAnisotropicDiffusionImageFilter.h>
 #include <itkImage.h>
 #include <itkImportImageFilter.h>
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
 
 #include "pipeline/errors.h"
 #include "stages/preprocess/preprocess.h"

@@ -1,10 +1,9 @@
 // Preprocessing: isotropic grids, trilinear resampling, ROI and its growth, crop, anisotropic smoothing, cancellation.
 #include <algorithm>
 #include <atomic>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <random>
-
-#include <catch2/catch.hpp>
 
 #include "pipeline/errors.h"
 #include "samples/phantom.h"
@@ -416,8 +415,8 @@ TEST_CASE("preprocess crops, resamples to isotropic voxels and smooths", "[prepr
   const Grid roi_grid = crop(exam.image, r.roi_in_exam).grid;
   CHECK(r.volume.grid.size[0] == roi_grid.size[0]);
   CHECK(r.volume.grid.size[2] == std::llround(roi_grid.size[2] * 2.5));  // 2.0 / 0.8 per slice
-  const Vec3 centre_roi = roi_grid.index_to_lps({(roi_grid.size[0] - 1) / 2.0, (roi_grid.size[1] - 1) / 2.0,
-                                                 (roi_grid.size[2] - 1) / 2.0});
+  const Vec3 centre_roi =
+      roi_grid.index_to_lps({(roi_grid.size[0] - 1) / 2.0, (roi_grid.size[1] - 1) / 2.0, (roi_grid.size[2] - 1) / 2.0});
   const Grid& w = r.volume.grid;
   const Vec3 centre_work = w.index_to_lps({(w.size[0] - 1) / 2.0, (w.size[1] - 1) / 2.0, (w.size[2] - 1) / 2.0});
   CHECK(norm(centre_work - centre_roi) < 1e-9);

@@ -1,0 +1,25 @@
+#pragma once
+// Minimal PNG encoder (8-bit RGB, zlib-compressed) for QA pictures.
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+namespace psm {
+
+struct RgbImage {
+  int width = 0, height = 0;
+  std::vector<std::uint8_t> rgb;  //!< row-major, 3 bytes a pixel, top row first
+
+  RgbImage() = default;
+  RgbImage(int w, int h) : width(w), height(h), rgb(static_cast<std::size_t>(w) * h * 3, 0) {}
+  void set(int x, int y, std::uint8_t r, std::uint8_t g, std::uint8_t b) {
+    if (x < 0 || y < 0 || x >= width || y >= height) return;
+    const std::size_t o = (static_cast<std::size_t>(y) * width + x) * 3;
+    rgb[o] = r, rgb[o + 1] = g, rgb[o + 2] = b;
+  }
+};
+
+//! \throw OutputError when the file cannot be written.
+void write_png(const RgbImage& image, const std::filesystem::path& file);
+
+}  // namespace psm
