@@ -5,6 +5,7 @@
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
 
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -133,22 +134,31 @@ const Volume& work_volume() {
   return v;
 }
 
+//! Smoothing of the isotropic ROI by one method (the argument); ns_per_voxel_iter is wall time per voxel and
+//! diffusion iteration.
 void BM_Smooth(benchmark::State& state) {
   const auto method = static_cast<SmoothMethod>(state.range(0));
   const Volume& work = work_volume();
   const double before = status_mb("VmRSS");
   reset_peak_rss();
   SmoothReport report;
+  const SmoothOptions options{.method = method};
+  double seconds = 0.0;
   for (auto _ : state) {
     state.PauseTiming();
     Volume v = work;
     state.ResumeTiming();
-    report = smooth_anisotropic(v, SmoothOptions{.method = method});
+    const auto t0 = std::chrono::steady_clock::now();
+    report = smooth_anisotropic(v, options);
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     benchmark::DoNotOptimize(v.voxels.data());
   }
   memory_counters(state, before);
-  state.counters["Mvox"] = static_cast<double>(work.voxels.size()) / 1e6;
+  const double voxels = static_cast<double>(work.voxels.size());
+  state.counters["Mvox"] = voxels / 1e6;
   state.counters["mean_abs_change_HU"] = report.mean_abs_change;
+  state.counters["ns_per_voxel_iter"] =
+      seconds * 1e9 / (voxels * options.iterations * static_cast<double>(state.iterations()));
 }
 
 void BM_Preprocess(benchmark::State& state) {
@@ -170,10 +180,12 @@ void BM_Preprocess(benchmark::State& state) {
 BENCHMARK(BM_Ingest)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 BENCHMARK(BM_Roi)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 BENCHMARK(BM_CropResample)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
-// The default (curvature) only, to keep the run short; pass --benchmark_filter=BM_Smooth and edit the Arg for
-// the gradient filter (about 2/3 of the curvature filter's time).
+// psmesh's Perona-Malik diffusion (the default), ITK's curvature and ITK's gradient filter on the same ROI;
+// --benchmark_filter=BM_Smooth runs these only.
 BENCHMARK(BM_Smooth)
+    ->Arg(static_cast<int>(SmoothMethod::PeronaMalik))
     ->Arg(static_cast<int>(SmoothMethod::CurvatureAnisotropic))
+    ->Arg(static_cast<int>(SmoothMethod::GradientAnisotropic))
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(1);

@@ -1,9 +1,6 @@
 // Reading NIfTI / NRRD / MetaImage files through ITK into psm::Exam. ITK translation unit (psmesh_itk).
 #include <itkImageFileReader.h>
 #include <itkImageIOFactory.h>
-#include <itkMetaImageIOFactory.h>
-#include <itkNiftiImageIOFactory.h>
-#include <itkNrrdImageIOFactory.h>
 
 #include <algorithm>
 #include <cstring>
@@ -18,21 +15,12 @@
 #include <zlib.h>
 
 #include "pipeline/errors.h"
-#include "stages/ingest/itk_errors.h"
+#include "stages/ingest/itk_io.h"
 #include "stages/ingest/itk_volume.h"
 #include "stages/ingest/read_exam.h"
 
 namespace psm {
 namespace {
-
-void register_file_factories() {
-  static std::once_flag once;
-  std::call_once(once, [] {
-    itk::NiftiImageIOFactory::RegisterOneFactory();
-    itk::NrrdImageIOFactory::RegisterOneFactory();
-    itk::MetaImageIOFactory::RegisterOneFactory();
-  });
-}
 
 std::string format_of(const itk::ImageIOBase* io) {
   const std::string name = io->GetNameOfClass();
@@ -50,13 +38,13 @@ std::string lower_extension(const std::filesystem::path& p) {
   return p.extension().string();
 }
 
-void check_readable(const std::filesystem::path& file) {
+void check_readable(const std::filesystem::path& file, const std::string& what) {
   std::error_code ec;
-  if (!std::filesystem::exists(file, ec)) throw InputNotFound("exam not found: " + file.string());
-  if (!std::filesystem::is_regular_file(file, ec)) throw IoError("exam is not a regular file: " + file.string());
+  if (!std::filesystem::exists(file, ec)) throw InputNotFound(what + " not found: " + file.string());
+  if (!std::filesystem::is_regular_file(file, ec)) throw IoError(what + " is not a regular file: " + file.string());
   std::ifstream probe(file, std::ios::binary);
-  if (!probe) throw IoError("cannot open exam for reading (permissions?): " + file.string());
-  if (std::filesystem::file_size(file, ec) == 0) throw IoError("exam file is empty: " + file.string());
+  if (!probe) throw IoError("cannot open " + what + " for reading (permissions?): " + file.string());
+  if (std::filesystem::file_size(file, ec) == 0) throw IoError(what + " file is empty: " + file.string());
 }
 
 //! ITK's MetaIO and niftilib print diagnostics straight to std::cerr. While a file is read, std::cerr goes into a
@@ -157,7 +145,7 @@ void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem
 //! ImageIO for `file` with its header read and checked before any voxel is allocated.
 itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const std::filesystem::path& shown,
                                        const char* what) {
-  register_file_factories();
+  itk_bridge::register_file_factories();
   auto io = itk::ImageIOFactory::CreateImageIO(file.c_str(), itk::IOFileModeEnum::ReadMode);
   if (!io)
     throw IoError(std::string(what) + " is not a readable NIfTI, NRRD or MetaImage file (" + lower_extension(shown) +
@@ -295,26 +283,42 @@ Modality guess_modality(const Volume& v) {
   return lo < -500.f ? Modality::CT : Modality::MR;
 }
 
-}  // namespace
+//! A file read with every psmesh check: exists, header sane, sizes match the file, no sibling confusion, and ITK's
+//! own chatter captured.
+template <class T>
+struct Loaded {
+  Image<T> image;
+  std::string format, stored_pixel_type;
+};
 
-Exam read_image_file(const std::filesystem::path& given, const IngestOptions& options) {
-  check_readable(given);
+template <class T>
+Loaded<T> load_checked(const std::filesystem::path& given, const char* what) {
+  check_readable(given, what);
   const IsolatedPath isolated(given);
   const std::filesystem::path& file = isolated.path();
   const CerrCapture quiet;
-  auto io = open_checked(file, given, "exam");
+  auto io = open_checked(file, given, what);
   check_nifti_length(file, given, io.GetPointer());
   check_metaimage_length(file, given, io.GetPointer());
-  const std::string stored = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
-  auto image = read_pixels<float>(file, given, io.GetPointer(), "exam");
+  Loaded<T> out;
+  out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
+  out.format = format_of(io.GetPointer());
+  out.image = itk_bridge::from_itk<T>(read_pixels<T>(file, given, io.GetPointer(), what).GetPointer());
+  validate_grid(out.image.grid, (std::string(what) + " " + given.string()).c_str());
+  return out;
+}
+
+}  // namespace
+
+Exam read_image_file(const std::filesystem::path& given, const IngestOptions& options) {
+  Loaded<float> loaded = load_checked<float>(given, "exam");
   Exam exam;
-  exam.image = itk_bridge::from_itk<float>(image.GetPointer());
-  validate_grid(exam.image.grid, ("exam " + given.string()).c_str());
+  exam.image = std::move(loaded.image);
   for (float v : exam.image.voxels)
     if (!std::isfinite(v)) throw InvalidExam("exam contains NaN or infinite intensities: " + given.string());
   exam.info.source_path = given.string();
-  exam.info.format = format_of(io.GetPointer());
-  exam.info.stored_pixel_type = stored;
+  exam.info.format = loaded.format;
+  exam.info.stored_pixel_type = loaded.stored_pixel_type;
   if (options.modality != Modality::Unknown) {
     exam.info.modality = options.modality;
     exam.info.modality_source = "option";
@@ -325,18 +329,6 @@ Exam read_image_file(const std::filesystem::path& given, const IngestOptions& op
   return exam;
 }
 
-Mask read_mask(const std::filesystem::path& given) {
-  check_readable(given);
-  const IsolatedPath isolated(given);
-  const std::filesystem::path& file = isolated.path();
-  const CerrCapture quiet;
-  auto io = open_checked(file, given, "mask");
-  check_nifti_length(file, given, io.GetPointer());
-  check_metaimage_length(file, given, io.GetPointer());
-  auto image = read_pixels<std::uint8_t>(file, given, io.GetPointer(), "mask");
-  Mask mask = itk_bridge::from_itk<std::uint8_t>(image.GetPointer());
-  validate_grid(mask.grid, ("mask " + given.string()).c_str());
-  return mask;
-}
+Mask read_mask(const std::filesystem::path& given) { return load_checked<std::uint8_t>(given, "mask").image; }
 
 }  // namespace psm

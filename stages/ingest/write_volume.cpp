@@ -1,33 +1,21 @@
 // Writing volumes and masks through ITK. ITK translation unit (psmesh_itk).
 #include <itkImageFileWriter.h>
-#include <itkMetaImageIOFactory.h>
-#include <itkNiftiImageIOFactory.h>
-#include <itkNrrdImageIOFactory.h>
 
 #include <algorithm>
 #include <cmath>
 #include <mutex>
 
 #include "pipeline/errors.h"
-#include "stages/ingest/itk_errors.h"
+#include "stages/ingest/itk_io.h"
 #include "stages/ingest/itk_volume.h"
 #include "stages/ingest/read_exam.h"
 
 namespace psm {
 namespace {
 
-void register_writers() {
-  static std::once_flag once;
-  std::call_once(once, [] {
-    itk::NiftiImageIOFactory::RegisterOneFactory();
-    itk::NrrdImageIOFactory::RegisterOneFactory();
-    itk::MetaImageIOFactory::RegisterOneFactory();
-  });
-}
-
 template <class TImage>
 void write_itk(const TImage* image, const std::filesystem::path& file) {
-  register_writers();
+  itk_bridge::register_file_factories();
   std::error_code ec;
   if (file.has_parent_path() && !std::filesystem::is_directory(file.parent_path(), ec))
     throw OutputError("cannot write " + file.string() + ": folder does not exist");

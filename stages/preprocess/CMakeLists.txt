@@ -1,2 +1,2 @@
 target_sources(psmesh_itk PRIVATE smooth.cpp)
-target_sources(psmesh_lib PRIVATE resample.cpp roi.cpp preprocess.cpp preprocess_stage.cpp)
+target_sources(psmesh_lib PRIVATE diffusion.cpp resample.cpp roi.cpp preprocess.cpp preprocess_stage.cpp)

@@ -44,8 +44,21 @@ struct SmoothReport {
   double mean_abs_change = 0.0;  //!< mean |smoothed - input| over the volume, in intensity units
 };
 
-//! Edge-preserving anisotropic diffusion (ITK curvature or gradient anisotropic diffusion) in place.
+//! Edge-preserving anisotropic diffusion in place, by options.method: psmesh's Perona-Malik diffusion
+//! (diffuse_perona_malik), ITK's curvature or ITK's gradient anisotropic diffusion, or nothing.
+//! \throw InvalidInput on a grid/voxel count mismatch or non-positive conductance/time step; Cancelled.
 SmoothReport smooth_anisotropic(Volume& volume, const SmoothOptions& options, const Progress& progress = {});
+
+//! Perona-Malik gradient anisotropic diffusion in place, without ITK: the model of ITK's
+//! GradientAnisotropicDiffusionImageFilter with UseImageSpacing (face fluxes d exp(-|grad|^2 / K^2) with
+//! K^2 = 2 conductance^2 <|grad u|^2>, the mean recomputed every iteration; zero-flux boundaries; time step
+//! time_step_rel * min_spacing / 16). options.method is ignored. Parallel over slabs of k; cancellable between
+//! iterations. \throw InvalidInput as smooth_anisotropic; Cancelled.
+SmoothReport diffuse_perona_malik(Volume& volume, const SmoothOptions& options, const Progress& progress = {});
+//! As diffuse_perona_malik with an explicit number of threads (0 = hardware concurrency); the result is bit-identical
+//! for every thread count. For tests and benchmarks.
+SmoothReport diffuse_perona_malik_with_threads(Volume& volume, const SmoothOptions& options, int threads,
+                                               const Progress& progress = {});
 
 struct PreprocessResult {
   Volume volume;            //!< cropped, isotropic, smoothed

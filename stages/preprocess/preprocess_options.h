@@ -33,10 +33,12 @@ struct ResampleOptions {
   }
 };
 
-enum class SmoothMethod { None, CurvatureAnisotropic, GradientAnisotropic };
+//! PeronaMalik: psmesh's own gradient anisotropic diffusion (the model of ITK's gradient filter, ~10x faster);
+//! CurvatureAnisotropic, GradientAnisotropic: ITK's filters.
+enum class SmoothMethod { None, CurvatureAnisotropic, GradientAnisotropic, PeronaMalik };
 
 struct SmoothOptions {
-  SmoothMethod method = SmoothMethod::CurvatureAnisotropic;
+  SmoothMethod method = SmoothMethod::PeronaMalik;
   int iterations = 5;
   //! Conductance of the diffusion (ITK's K, relative to the local gradient); lower preserves more edges.
   double conductance = 1.0;
@@ -47,7 +49,8 @@ struct SmoothOptions {
     return {choice("method", method,
                    {{SmoothMethod::None, "none"},
                     {SmoothMethod::CurvatureAnisotropic, "curvature"},
-                    {SmoothMethod::GradientAnisotropic, "gradient"}},
+                    {SmoothMethod::GradientAnisotropic, "gradient"},
+                    {SmoothMethod::PeronaMalik, "perona-malik"}},
                    "edge-preserving smoothing filter"),
             integer("iterations", iterations, 0, 100, "", "diffusion iterations"),
             real("conductance", conductance, 0.05, 20.0, "", "diffusion conductance; lower keeps more edges"),

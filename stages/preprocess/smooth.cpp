@@ -106,6 +106,7 @@ SmoothReport smooth_anisotropic(Volume& volume, const SmoothOptions& options, co
                        " voxels, its grid needs " + std::to_string(volume.grid.voxel_count()));
   if (!(options.conductance > 0.0) || !(options.time_step_rel > 0.0))
     throw InvalidInput("smooth_anisotropic: conductance and time_step_rel must be > 0");
+  if (options.method == SmoothMethod::PeronaMalik) return diffuse_perona_malik(volume, options, progress);
   using Curvature = itk::CurvatureAnisotropicDiffusionImageFilter<ItkImage, ItkImage>;
   using Gradient = itk::GradientAnisotropicDiffusionImageFilter<ItkImage, ItkImage>;
   if (options.method == SmoothMethod::CurvatureAnisotropic) return run<Curvature>(volume, options, progress);

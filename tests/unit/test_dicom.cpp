@@ -387,6 +387,22 @@ TEST_CASE("DICOM: a folder with two series needs --series", "[dicom]") {
   pick.series_uid = "1.2.3.4";
   REQUIRE_THROWS_AS(psm::read_dicom_series(dir, pick), psm::InvalidDicom);
   REQUIRE_THROWS_WITH(psm::read_dicom_series(dir, pick), Contains("'1.2.3.4' is not in") && Contains(ct.series_uid));
+
+  // the same through the CLI (README bad-input row "mixed DICOM series"): exit 7 and one line, then --series works
+  const psm::Vec3 centre = mr.origin + psm::Vec3{7.0, 9.0, 4.5};
+  const std::string seed = "organ:" + std::to_string(centre[0]) + "," + std::to_string(centre[1]) + "," +
+                           std::to_string(centre[2]);
+  const fs::path out = psm::test::fresh_dir("dicom-mixed-out") / "asset";
+  const auto bad = psm::test::run_cli({"run", dir.string(), "--seed", seed, "-o", out.string(), "--quiet"});
+  REQUIRE(bad.exit_code == static_cast<int>(psm::ExitCode::InvalidDicom));
+  REQUIRE_THAT(bad.err, Catch::StartsWith("psmesh: error: ") && Contains("holds 2 DICOM series"));
+  REQUIRE(std::count(bad.err.begin(), bad.err.end(), '\n') == 1);
+  REQUIRE(!fs::exists(out));
+  const auto good = psm::test::run_cli({"ingest", dir.string(), "--seed", seed, "-o", out.string(), "--quiet",
+                                        "--series", mr.series_uid});
+  INFO(good.err);
+  REQUIRE(good.exit_code == 0);
+  REQUIRE(fs::exists(out / "report.json"));
 }
 
 TEST_CASE("DICOM: empty, non-DICOM and nonexistent folders", "[dicom]") {

@@ -354,7 +354,8 @@ double rise_distance(const Volume& v) {
 }  // namespace
 
 TEST_CASE("anisotropic smoothing removes noise and keeps a step edge sharp", "[preprocess]") {
-  for (const SmoothMethod method : {SmoothMethod::CurvatureAnisotropic, SmoothMethod::GradientAnisotropic}) {
+  for (const SmoothMethod method :
+       {SmoothMethod::PeronaMalik, SmoothMethod::CurvatureAnisotropic, SmoothMethod::GradientAnisotropic}) {
     Volume v = noisy_step(10.0);
     const double var_before = flat_variance(v);
     const double rise_before = rise_distance(v);
@@ -376,11 +377,14 @@ TEST_CASE("anisotropic smoothing removes noise and keeps a step edge sharp", "[p
     CHECK(v.voxels == before);
     CHECK(r.iterations == 0);
   }
-  SECTION("cancellation aborts the ITK filter") {
-    Volume v = noisy_step(10.0);
-    std::atomic<bool> cancel{false};
-    const Progress p([&](double) { cancel = true; }, &cancel);
-    CHECK_THROWS_AS(smooth_anisotropic(v, {.iterations = 20}, p), Cancelled);
+  SECTION("cancellation aborts the filter") {
+    for (const SmoothMethod method :
+         {SmoothMethod::PeronaMalik, SmoothMethod::CurvatureAnisotropic, SmoothMethod::GradientAnisotropic}) {
+      Volume v = noisy_step(10.0);
+      std::atomic<bool> cancel{false};
+      const Progress p([&](double) { cancel = true; }, &cancel);
+      CHECK_THROWS_AS(smooth_anisotropic(v, {.method = method, .iterations = 20}, p), Cancelled);
+    }
   }
 }
 
@@ -445,5 +449,121 @@ TEST_CASE("preprocess crops, resamples to isotropic voxels and smooths", "[prepr
         },
         &later);
     CHECK_THROWS_AS(preprocess(exam, seeds, options, p), Cancelled);
+  }
+}
+
+namespace {
+
+struct Difference {
+  double mean_abs = 0.0, max_abs = 0.0;
+};
+
+Difference difference(const Volume& a, const Volume& b) {
+  Difference d;
+  for (std::size_t v = 0; v < a.voxels.size(); ++v) {
+    const double e = std::abs(double(a.voxels[v]) - double(b.voxels[v]));
+    d.mean_abs += e;
+    d.max_abs = std::max(d.max_abs, e);
+  }
+  d.mean_abs /= double(a.voxels.size());
+  return d;
+}
+
+//! A 64^3 crop of the default phantom (0.9 x 0.9 x 2.5 mm, sigma 12 HU) around its first liver seed.
+Volume phantom_slab() {
+  const Phantom p = make_phantom();
+  const Grid& g = p.exam.image.grid;
+  Vec3 seed{};
+  for (const auto& organ : p.seeds)
+    if (organ.organ == "liver") seed = organ.points.front().lps_mm;
+  const Vec3 c = g.lps_to_index(seed);
+  IndexBox box;
+  for (int a = 0; a < 3; ++a) {
+    const std::int64_t size = std::min<std::int64_t>(64, g.size[a]);
+    const std::int64_t lo = std::clamp<std::int64_t>(std::llround(c[a]) - size / 2, 0, g.size[a] - size);
+    box.lo[a] = lo;
+    box.hi[a] = lo + size;
+  }
+  return crop(p.exam.image, box);
+}
+
+}  // namespace
+
+TEST_CASE("Perona-Malik diffusion matches ITK's gradient anisotropic diffusion", "[preprocess]") {
+  const SmoothOptions psm_options{.method = SmoothMethod::PeronaMalik};
+  const SmoothOptions itk_options{.method = SmoothMethod::GradientAnisotropic};
+  for (const int which : {0, 1}) {
+    const Volume input = which == 0 ? noisy_step(12.0) : phantom_slab();
+    Volume mine = input, itk = input;
+    const SmoothReport rm = smooth_anisotropic(mine, psm_options);
+    const SmoothReport ri = smooth_anisotropic(itk, itk_options);
+    const Difference d = difference(mine, itk);
+    const double change = difference(mine, input).mean_abs;
+    CAPTURE(which, d.mean_abs, d.max_abs, change, rm.mean_abs_change, ri.mean_abs_change);
+    CHECK(rm.time_step == ri.time_step);
+    CHECK(d.mean_abs < 0.01);  // against ~10 HU of noise removed
+    CHECK(d.max_abs < 1.0);
+    CHECK(rm.mean_abs_change == Approx(ri.mean_abs_change).epsilon(1e-3));
+    CHECK(change > 3.0);
+    WARN("Perona-Malik vs ITK gradient (" << (which == 0 ? "step 40^3" : "phantom 64^3") << "): mean |diff| "
+                                          << d.mean_abs << " HU, max " << d.max_abs << " HU, mean change "
+                                          << change << " HU");
+  }
+}
+
+TEST_CASE("Perona-Malik diffusion keeps a constant volume exactly constant", "[preprocess]") {
+  Grid g;
+  g.size = {17, 12, 9};
+  g.spacing_mm = {0.7, 0.9, 2.5};
+  Volume v(g, 42.5f);
+  const SmoothReport r = diffuse_perona_malik(v, {.iterations = 7});
+  CHECK(std::all_of(v.voxels.begin(), v.voxels.end(), [](float x) { return x == 42.5f; }));
+  CHECK(r.mean_abs_change == 0.0);
+  CHECK(r.iterations == 7);
+}
+
+TEST_CASE("Perona-Malik diffusion does not depend on the thread count", "[preprocess]") {
+  Grid g;
+  g.size = {23, 19, 37};
+  g.spacing_mm = {0.8, 0.8, 1.3};
+  Volume in = random_volume(g, 3);
+  for (std::int64_t k = 0; k < g.size[2]; ++k)  // an edge across the slabs
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i) in.at(i, j, k) += (i + k > 25) ? 300.0f : 0.0f;
+  const SmoothOptions options{.iterations = 4, .conductance = 0.8};
+  Volume one = in, two = in, three = in, many = in;
+  const SmoothReport r1 = diffuse_perona_malik_with_threads(one, options, 1);
+  const SmoothReport r2 = diffuse_perona_malik_with_threads(two, options, 2);
+  diffuse_perona_malik_with_threads(three, options, 3);
+  diffuse_perona_malik_with_threads(many, options, 64);  // more threads than slices
+  CHECK(one.voxels != in.voxels);
+  CHECK(one.voxels == two.voxels);
+  CHECK(one.voxels == three.voxels);
+  CHECK(one.voxels == many.voxels);
+  CHECK(r1.mean_abs_change == r2.mean_abs_change);
+}
+
+TEST_CASE("Perona-Malik diffusion is cancellable and checks its input", "[preprocess]") {
+  Volume v = noisy_step(10.0);
+  SECTION("cancelled before it starts") {
+    std::atomic<bool> cancel{true};
+    CHECK_THROWS_AS(diffuse_perona_malik(v, {}, Progress([](double) {}, &cancel)), Cancelled);
+  }
+  SECTION("cancelled after the first iteration") {
+    std::atomic<bool> cancel{false};
+    int reports = 0;
+    const Progress p(
+        [&](double) {
+          ++reports;
+          cancel = true;
+        },
+        &cancel);
+    CHECK_THROWS_AS(diffuse_perona_malik(v, {.iterations = 20}, p), Cancelled);
+    CHECK(reports == 1);
+  }
+  SECTION("invalid input") {
+    CHECK_THROWS_AS(diffuse_perona_malik(v, {.conductance = 0.0}), InvalidInput);
+    v.voxels.pop_back();
+    CHECK_THROWS_AS(diffuse_perona_malik(v, {}), InvalidInput);
   }
 }
