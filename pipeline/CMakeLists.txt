@@ -1,3 +1,3 @@
 target_sources(psmesh_lib PRIVATE
   errors.cpp geometry.cpp volume.cpp seeds.cpp params.cpp progress.cpp stage.cpp
-  config.cpp runner.cpp console.cpp report.cpp sha256.cpp staged_output.cpp resources.cpp)
+  config.cpp runner.cpp console.cpp report.cpp sha256.cpp staged_output.cpp resources.cpp text.cpp)

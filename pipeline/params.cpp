@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "pipeline/errors.h"
+#include "pipeline/text.h"
 
 namespace psm {
 namespace {
@@ -68,15 +69,10 @@ void Param::set_from_string(const std::string& t, const std::string& full_key) c
   switch (kind) {
     case ParamKind::Real:
     case ParamKind::Integer: {
-      std::size_t used = 0;
-      double v = 0;
-      try {
-        v = std::stod(t, &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      if (used == 0 || used != t.size())
+      const auto parsed = parse_double(t);
+      if (!parsed)
         throw ConfigError("parameter '" + full_key + "' = '" + t + "': not a number (allowed: " + range_text() + ")");
+      const double v = *parsed;
       if (kind == ParamKind::Integer && std::floor(v) == v && std::abs(v) < 9e15)
         value = static_cast<long long>(v);
       else

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/errors.h"
+#include "pipeline/text.h"
 
 namespace psm {
 namespace {
@@ -36,33 +37,11 @@ void check_file(const std::filesystem::path& file) {
   if (std::filesystem::is_directory(file, ec)) throw IoError("seed file is a folder: " + file.string());
 }
 
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  const auto e = s.find_last_not_of(" \t\r\n");
-  return s.substr(b, e - b + 1);
-}
-
-std::vector<std::string> split(const std::string& s, char sep) {
-  std::vector<std::string> out;
-  std::string item;
-  std::istringstream in(s);
-  while (std::getline(in, item, sep)) out.push_back(trim(item));
-  if (!s.empty() && s.back() == sep) out.push_back("");
-  return out;
-}
-
 double parse_number(const std::string& t, const std::string& where) {
-  std::size_t used = 0;
-  double v = 0;
-  try {
-    v = std::stod(t, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != t.size()) throw InvalidSeeds(where + ": '" + t + "' is not a number");
-  if (!std::isfinite(v)) throw InvalidSeeds(where + ": coordinate '" + t + "' is not finite");
-  return v;
+  const auto v = parse_double(t);
+  if (!v) throw InvalidSeeds(where + ": '" + t + "' is not a number");
+  if (!std::isfinite(*v)) throw InvalidSeeds(where + ": coordinate '" + t + "' is not finite");
+  return *v;
 }
 
 OrganSeeds& organ_entry(SeedSet& set, const std::string& organ, const std::string& source) {
