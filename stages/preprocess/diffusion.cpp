@@ -27,11 +27,14 @@ namespace psm {
 namespace {
 
 //! exp(x) for x <= 0 (clamped below at -87, where the result is ~1e-38), relative error ~2e-7 (Cephes expf
-//! polynomial); branch-free so that the loops calling it vectorise.
+//! polynomial); branch-free so that the loops calling it vectorise. The clamp works on the bits of -x (the order of
+//! non-negative floats is that of their bit patterns): a float compare would block if-conversion under trapping math.
 inline float exp_nonpositive(float x) {
-  x = x < -87.0f ? -87.0f : x;
+  constexpr std::int32_t kMinus87 = 0x42AE0000;  // bits of 87.0f
+  const std::int32_t bits = std::bit_cast<std::int32_t>(-x);
+  x = -std::bit_cast<float>(bits < kMinus87 ? bits : kMinus87);
   const float n = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;  // round to nearest integer
-  const float r = (x - n * 0.693359375f) + n * 2.12194440e-4f;            // x - n ln2, in [-ln2/2, ln2/2]
+  const float r = (x - n * 0.693359375f) + n * 2.12194440e-4f;             // x - n ln2, in [-ln2/2, ln2/2]
   float p = 1.9875691500e-4f;
   p = p * r + 1.3981999507e-3f;
   p = p * r + 8.3334519073e-3f;

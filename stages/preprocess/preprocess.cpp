@@ -26,9 +26,10 @@ bool is_isotropic_at(const Grid& g, double spacing_mm) {
 }
 
 // Rough costs per voxel, in units of one trilinear sample (measured with bench/bench_preprocess on 2 cores).
-constexpr double kCostRoiPerVoxel = 0.15;        // block averaging of the ROI, per growth pass
-constexpr double kCostCopyPerVoxel = 0.1;        // crop without resampling
-constexpr double kCostSmoothPerVoxelIter = 8.0;  // one iteration of curvature/gradient anisotropic diffusion
+constexpr double kCostRoiPerVoxel = 0.15;             // block averaging of the ROI, per growth pass
+constexpr double kCostCopyPerVoxel = 0.1;             // crop without resampling
+constexpr double kCostItkSmoothPerVoxelIter = 8.0;    // one iteration of ITK's curvature/gradient diffusion
+constexpr double kCostPeronaMalikPerVoxelIter = 0.6;  // one iteration of diffuse_perona_malik (~1/13 of ITK)
 
 }  // namespace
 
@@ -57,7 +58,9 @@ PreprocessResult preprocess(const Exam& exam, const SeedSet& seeds, const Prepro
   const bool smoothing = options.smooth.method != SmoothMethod::None && options.smooth.iterations > 0;
   const double w_roi = options.crop.enabled ? kCostRoiPerVoxel * in_estimate * 2.0 : 0.0;
   const double w_resample = resample ? out_estimate : kCostCopyPerVoxel * in_estimate;
-  const double w_smooth = smoothing ? kCostSmoothPerVoxelIter * options.smooth.iterations * out_estimate : 0.0;
+  const double smooth_cost =
+      options.smooth.method == SmoothMethod::PeronaMalik ? kCostPeronaMalikPerVoxelIter : kCostItkSmoothPerVoxelIter;
+  const double w_smooth = smoothing ? smooth_cost * options.smooth.iterations * out_estimate : 0.0;
   const double total = w_roi + w_resample + w_smooth;
   const double f1 = w_roi / total, f2 = (w_roi + w_resample) / total;
 

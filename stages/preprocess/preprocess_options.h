@@ -39,7 +39,7 @@ enum class SmoothMethod { None, CurvatureAnisotropic, GradientAnisotropic, Peron
 
 struct SmoothOptions {
   SmoothMethod method = SmoothMethod::PeronaMalik;
-  int iterations = 5;
+  int iterations = 10;
   //! Conductance of the diffusion (ITK's K, relative to the local gradient); lower preserves more edges.
   double conductance = 1.0;
   //! Time step as a fraction of the numerically stable maximum (spacing / 2^(dim+1)).

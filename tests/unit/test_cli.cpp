@@ -44,7 +44,7 @@ TEST_CASE("psmesh --help and run --help list every parameter with its default an
       REQUIRE_THAT(help.out, Catch::Contains(key));
       if (!p.unit.empty()) REQUIRE_THAT(help.out, Catch::Contains(key + " " + p.unit));
     }
-  REQUIRE_THAT(help.out, Catch::Contains("[default 5; [0, 100]]"));  // preprocess.smooth.iterations
+  REQUIRE_THAT(help.out, Catch::Contains("[default 10; [0, 100]]"));  // preprocess.smooth.iterations
   const auto params = test::run_cli({"params", "--json"});
   REQUIRE(params.exit_code == 0);
   REQUIRE(nlohmann::json::parse(params.out).size() >= 10);

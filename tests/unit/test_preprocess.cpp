@@ -502,12 +502,12 @@ TEST_CASE("Perona-Malik diffusion matches ITK's gradient anisotropic diffusion",
     CAPTURE(which, d.mean_abs, d.max_abs, change, rm.mean_abs_change, ri.mean_abs_change);
     CHECK(rm.time_step == ri.time_step);
     CHECK(d.mean_abs < 0.01);  // against ~10 HU of noise removed
-    CHECK(d.max_abs < 1.0);
+    CHECK(d.max_abs < 0.1);
     CHECK(rm.mean_abs_change == Approx(ri.mean_abs_change).epsilon(1e-3));
     CHECK(change > 3.0);
     WARN("Perona-Malik vs ITK gradient (" << (which == 0 ? "step 40^3" : "phantom 64^3") << "): mean |diff| "
-                                          << d.mean_abs << " HU, max " << d.max_abs << " HU, mean change "
-                                          << change << " HU");
+                                          << d.mean_abs << " HU, max " << d.max_abs << " HU, mean change " << change
+                                          << " HU");
   }
 }
 
