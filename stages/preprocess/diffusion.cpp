@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "pipeline/errors.h"
+#include "pipeline/parallel.h"
 #include "stages/preprocess/preprocess.h"
 
 namespace psm {
@@ -198,26 +199,7 @@ void diffuse_slab(const float* src, float* dst, const Dims& d, const Coefficient
 //! Runs fn(k0, k1, t) on `threads` contiguous slabs of [0, nz); rethrows the first exception of a worker.
 template <class Fn>
 void for_slabs(std::int64_t nz, int threads, std::atomic<bool>& stop, const Fn& fn) {
-  std::vector<std::exception_ptr> errors(static_cast<std::size_t>(threads));
-  auto work = [&](int t) {
-    try {
-      const std::int64_t k0 = nz * t / threads, k1 = nz * (t + 1) / threads;
-      fn(k0, k1, t);
-    } catch (...) {
-      errors[static_cast<std::size_t>(t)] = std::current_exception();
-      stop = true;
-    }
-  };
-  if (threads == 1) {
-    work(0);
-  } else {
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(threads));
-    for (int t = 0; t < threads; ++t) pool.emplace_back(work, t);
-    for (auto& th : pool) th.join();
-  }
-  for (const auto& e : errors)
-    if (e) std::rethrow_exception(e);
+  run_workers(threads, stop, [&](int t) { fn(nz * t / threads, nz * (t + 1) / threads, t); });
 }
 
 //! Sum over all voxels of |grad u|^2 by central differences (ITK's CalculateAverageGradientMagnitudeSquared), as
@@ -276,8 +258,7 @@ SmoothReport diffuse_perona_malik_with_threads(Volume& volume, const SmoothOptio
   const Grid& g = volume.grid;
   const Dims d{g.size[0], g.size[1], g.size[2], g.size[0] * g.size[1]};
   const std::size_t n = volume.voxels.size();
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads = static_cast<int>(std::min<std::int64_t>(threads, d.nz));
+  threads = resolve_threads(threads, d.nz);
 
   Coefficients c{};
   for (int a = 0; a < 3; ++a) {

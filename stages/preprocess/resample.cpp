@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "pipeline/errors.h"
+#include "pipeline/parallel.h"
 #include "stages/preprocess/preprocess.h"
 
 namespace psm {
@@ -106,54 +107,37 @@ Volume resample_trilinear_with_threads(const Volume& in, const Grid& out_grid, i
   const float* src = in.voxels.data();
   const std::int64_t sy = in.grid.size[0], sz = in.grid.size[0] * in.grid.size[1];
 
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads = static_cast<int>(std::min<std::int64_t>(threads, n[2]));
+  threads = resolve_threads(threads, n[2]);
 
   std::atomic<std::int64_t> next_slice{0};
   std::atomic<std::int64_t> done_slices{0};
   std::atomic<bool> stop{false};
-  std::vector<std::exception_ptr> errors(static_cast<std::size_t>(threads));
-  auto work = [&](int t) {
-    try {
-      for (;;) {
-        if (stop.load(std::memory_order_relaxed) || progress.cancelled()) return;
-        const std::int64_t k = next_slice.fetch_add(1);
-        if (k >= n[2]) return;
-        float* dst = out.voxels.data() + static_cast<std::size_t>(k * n[0] * n[1]);
-        for (std::int64_t j = 0; j < n[1]; ++j) {
-          const double jd = static_cast<double>(j), kd = static_cast<double>(k);
-          const Vec3 row{m.A[0][1] * jd + m.A[0][2] * kd + m.b[0], m.A[1][1] * jd + m.A[1][2] * kd + m.b[1],
-                         m.A[2][1] * jd + m.A[2][2] * kd + m.b[2]};
-          if (along_i_only) {  // j and k weights are the same along the whole row
-            const AxisSample y = axis_sample(row[1], in.grid.size[1], sy), z = axis_sample(row[2], in.grid.size[2], sz);
-            for (std::int64_t i = 0; i < n[0]; ++i)
-              *dst++ = sample(src, axis_sample(row[0] + step_i[0] * static_cast<double>(i), in.grid.size[0], 1), y, z);
-          } else {
-            for (std::int64_t i = 0; i < n[0]; ++i) {
-              const double id = static_cast<double>(i);
-              *dst++ = sample(src, axis_sample(row[0] + step_i[0] * id, in.grid.size[0], 1),
-                              axis_sample(row[1] + step_i[1] * id, in.grid.size[1], sy),
-                              axis_sample(row[2] + step_i[2] * id, in.grid.size[2], sz));
-            }
+  run_workers(threads, stop, [&](int) {
+    for (;;) {
+      if (stop.load(std::memory_order_relaxed) || progress.cancelled()) return;
+      const std::int64_t k = next_slice.fetch_add(1);
+      if (k >= n[2]) return;
+      float* dst = out.voxels.data() + static_cast<std::size_t>(k * n[0] * n[1]);
+      for (std::int64_t j = 0; j < n[1]; ++j) {
+        const double jd = static_cast<double>(j), kd = static_cast<double>(k);
+        const Vec3 row{m.A[0][1] * jd + m.A[0][2] * kd + m.b[0], m.A[1][1] * jd + m.A[1][2] * kd + m.b[1],
+                       m.A[2][1] * jd + m.A[2][2] * kd + m.b[2]};
+        if (along_i_only) {  // j and k weights are the same along the whole row
+          const AxisSample y = axis_sample(row[1], in.grid.size[1], sy), z = axis_sample(row[2], in.grid.size[2], sz);
+          for (std::int64_t i = 0; i < n[0]; ++i)
+            *dst++ = sample(src, axis_sample(row[0] + step_i[0] * static_cast<double>(i), in.grid.size[0], 1), y, z);
+        } else {
+          for (std::int64_t i = 0; i < n[0]; ++i) {
+            const double id = static_cast<double>(i);
+            *dst++ = sample(src, axis_sample(row[0] + step_i[0] * id, in.grid.size[0], 1),
+                            axis_sample(row[1] + step_i[1] * id, in.grid.size[1], sy),
+                            axis_sample(row[2] + step_i[2] * id, in.grid.size[2], sz));
           }
         }
-        progress.report(static_cast<double>(done_slices.fetch_add(1) + 1) / static_cast<double>(n[2]));
       }
-    } catch (...) {
-      errors[static_cast<std::size_t>(t)] = std::current_exception();
-      stop = true;
+      progress.report(static_cast<double>(done_slices.fetch_add(1) + 1) / static_cast<double>(n[2]));
     }
-  };
-  if (threads == 1) {
-    work(0);
-  } else {
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(threads));
-    for (int t = 0; t < threads; ++t) pool.emplace_back(work, t);
-    for (auto& th : pool) th.join();
-  }
-  for (const auto& e : errors)
-    if (e) std::rethrow_exception(e);
+  });
   progress.check_cancel();
   return out;
 }
