@@ -70,14 +70,6 @@ const std::filesystem::path& nifti_file() {
   return file;
 }
 
-Grid sub_grid(const Grid& g, const IndexBox& box) {
-  Grid s = g;
-  s.size = {box.size(0), box.size(1), box.size(2)};
-  s.origin_mm =
-      g.index_to_lps({static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
-  return s;
-}
-
 void BM_Ingest(benchmark::State& state) {
   const auto& file = nifti_file();
   const double before = status_mb("VmRSS");
@@ -103,7 +95,7 @@ void BM_Roi(benchmark::State& state) {
   }
   memory_counters(state, before);
   state.counters["growth_steps"] = steps;
-  state.counters["roi_Mvox"] = static_cast<double>(sub_grid(f.exam.image.grid, roi).voxel_count()) / 1e6;
+  state.counters["roi_Mvox"] = static_cast<double>(crop_grid(f.exam.image.grid, roi).voxel_count()) / 1e6;
 }
 
 void BM_CropResample(benchmark::State& state) {
@@ -115,7 +107,7 @@ void BM_CropResample(benchmark::State& state) {
   for (auto _ : state) {
     const IndexBox roi =
         grow_roi_to_organ(f.exam.image, f.seeds, seed_roi(f.exam.image.grid, f.seeds, crop.margin_mm), crop, nullptr);
-    const Grid iso = isotropic_grid(sub_grid(f.exam.image.grid, roi), f.exam.image.grid.min_spacing_mm());
+    const Grid iso = isotropic_grid(crop_grid(f.exam.image.grid, roi), f.exam.image.grid.min_spacing_mm());
     Volume v = resample_trilinear(f.exam.image, iso);
     out_mvox = static_cast<double>(v.voxels.size()) / 1e6;
     benchmark::DoNotOptimize(v.voxels.data());

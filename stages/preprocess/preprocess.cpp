@@ -10,15 +10,6 @@ namespace psm {
 
 namespace {
 
-//! The grid of the sub-volume `box` of `g` (what crop() produces).
-Grid sub_grid(const Grid& g, const IndexBox& box) {
-  Grid s = g;
-  s.size = {box.size(0), box.size(1), box.size(2)};
-  s.origin_mm =
-      g.index_to_lps({static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
-  return s;
-}
-
 bool is_isotropic_at(const Grid& g, double spacing_mm) {
   for (int a = 0; a < 3; ++a)
     if (std::abs(g.spacing_mm[a] - spacing_mm) > 1e-6 * spacing_mm) return false;
@@ -50,10 +41,10 @@ PreprocessResult preprocess(const Exam& exam, const SeedSet& seeds, const Prepro
       options.resample.target_spacing_mm > 0.0 ? options.resample.target_spacing_mm : image.grid.min_spacing_mm();
   const bool resample = options.resample.enabled && !is_isotropic_at(image.grid, target);
   auto out_voxels = [&](const IndexBox& box) {
-    const Grid g = sub_grid(image.grid, box);
+    const Grid g = crop_grid(image.grid, box);
     return static_cast<double>(resample ? isotropic_grid(g, target).voxel_count() : g.voxel_count());
   };
-  const double in_estimate = static_cast<double>(sub_grid(image.grid, roi).voxel_count());
+  const double in_estimate = static_cast<double>(crop_grid(image.grid, roi).voxel_count());
   const double out_estimate = out_voxels(roi);
   const bool smoothing = options.smooth.method != SmoothMethod::None && options.smooth.iterations > 0;
   const double w_roi = options.crop.enabled ? kCostRoiPerVoxel * in_estimate * 2.0 : 0.0;
@@ -72,13 +63,13 @@ PreprocessResult preprocess(const Exam& exam, const SeedSet& seeds, const Prepro
 
   // 2. Isotropic resampling of the ROI only. The output grid has the crop's outer box; sampling the exam itself
   //    (rather than a cropped copy) saves the copy and gives true neighbours at the ROI's border.
-  const Grid crop_grid = sub_grid(image.grid, roi);
+  const Grid roi_grid = crop_grid(image.grid, roi);
   if (resample) {
-    result.volume = resample_trilinear(image, isotropic_grid(crop_grid, target), progress.sub(f1, f2));
+    result.volume = resample_trilinear(image, isotropic_grid(roi_grid, target), progress.sub(f1, f2));
     result.spacing_mm = target;
   } else {
     result.volume = crop(image, roi);
-    result.spacing_mm = crop_grid.min_spacing_mm();  // the isotropic spacing when the exam already is isotropic
+    result.spacing_mm = roi_grid.min_spacing_mm();  // the isotropic spacing when the exam already is isotropic
   }
   progress.report(f2);
   progress.check_cancel();

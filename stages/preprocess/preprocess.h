@@ -34,6 +34,9 @@ IndexBox seed_roi(const Grid& grid, const SeedSet& seeds, double margin_mm);
 IndexBox grow_roi_to_organ(const Volume& exam, const SeedSet& seeds, IndexBox roi, const CropOptions& options,
                            int* growth_steps = nullptr);
 
+//! The grid of the sub-volume `box` of `grid`: same spacing and direction, origin at the box's first voxel.
+Grid crop_grid(const Grid& grid, const IndexBox& box);
+
 //! The sub-volume in `box`; its grid keeps spacing and direction, origin moves to the box's first voxel.
 Volume crop(const Volume& in, const IndexBox& box);
 

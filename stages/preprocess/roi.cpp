@@ -216,17 +216,21 @@ IndexBox grow_roi_to_organ(const Volume& exam, const SeedSet& seeds, IndexBox ro
   return roi;
 }
 
+Grid crop_grid(const Grid& grid, const IndexBox& box) {
+  Grid g = grid;
+  g.size = {box.size(0), box.size(1), box.size(2)};
+  g.origin_mm = grid.index_to_lps(
+      {static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
+  return g;
+}
+
 Volume crop(const Volume& in, const IndexBox& box) {
   for (int a = 0; a < 3; ++a)
     if (box.lo[a] < 0 || box.hi[a] > in.grid.size[a] || box.size(a) <= 0)
       throw InvalidInput("crop: box " + box_text(box) + " is empty or not inside the grid of size " +
                          std::to_string(in.grid.size[0]) + "x" + std::to_string(in.grid.size[1]) + "x" +
                          std::to_string(in.grid.size[2]));
-  Grid g = in.grid;
-  g.size = {box.size(0), box.size(1), box.size(2)};
-  g.origin_mm = in.grid.index_to_lps(
-      {static_cast<double>(box.lo[0]), static_cast<double>(box.lo[1]), static_cast<double>(box.lo[2])});
-  Volume out(g);
+  Volume out(crop_grid(in.grid, box));
   float* dst = out.voxels.data();
   for (std::int64_t k = box.lo[2]; k < box.hi[2]; ++k)
     for (std::int64_t j = box.lo[1]; j < box.hi[1]; ++j) {
