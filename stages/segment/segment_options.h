@@ -1,0 +1,107 @@
+#pragma once
+// Options of the segment stage's feature predicates (METHOD.md §2) and correspondence search (§3 step 1). Each struct
+// lists its fields once in params(); defaults follow the thesis (window only) unless a comment says otherwise.
+#include <vector>
+
+#include "pipeline/params.h"
+
+namespace psm {
+
+//! How the enabled predicates are combined: Any = OR (a point is a feature if any predicate fires), All = AND.
+enum class FeatureCombine { Any, All };
+
+struct FeatureOptions {
+  // Which predicates are enabled (at least one). The thesis default is the min/max window alone.
+  bool window = true;       //!< (a) thesis window: outside [min, max] of the in-sphere intensities
+  bool percentile = false;  //!< (b) robust window: outside [p_lo, p_hi] of the in-sphere intensities, widened
+  bool gradient = false;    //!< (c) gradient magnitude above a threshold
+  bool gmm = false;         //!< (d) Gaussian mixture: posterior of the organ class below gmm_posterior_min
+  FeatureCombine combine = FeatureCombine::Any;
+
+  //! Percentile window bounds, in percent of the pooled in-sphere voxels.
+  double percentile_lo = 2.0;
+  double percentile_hi = 98.0;
+  //! Each side of the percentile window is widened by this fraction of (p_hi - p_lo).
+  double percentile_margin_rel = 0.1;
+
+  //! Gradient threshold per mm, relative to the in-sphere spread (p_hi - p_lo of the in-sphere intensities):
+  //! threshold = max(gradient_threshold_rel * spread, gradient_floor_per_mm) intensity units per mm.
+  double gradient_threshold_rel = 1.0;
+  double gradient_floor_per_mm = 0.0;
+
+  //! GMM: number of components, fitted on the voxels within gmm_neighbourhood_rel * sphere radius of any seed.
+  int gmm_components = 2;
+  double gmm_neighbourhood_rel = 3.0;
+  int gmm_max_iterations = 200;
+  //! EM stops when the mean per-sample log-likelihood improves by less than this (nats).
+  double gmm_tolerance = 1e-8;
+  //! Variances are floored at this fraction of the sample variance (and at 1e-6 absolute).
+  double gmm_variance_floor_rel = 1e-4;
+  //! EM runs on at most this many samples (a deterministic regular subsample when there are more).
+  int gmm_max_samples = 250000;
+  //! Organ class = the component with the largest share of the in-sphere voxels' responsibilities, plus every other
+  //! component whose share reaches this (1 = the dominant component only; lower it to let e.g. vessels that the seed
+  //! spheres touch count as organ).
+  double gmm_organ_share_min = 1.0;
+  //! A point is a GMM feature when the organ class' posterior is below this.
+  double gmm_posterior_min = 0.5;
+
+  std::vector<Param> params() {
+    return {flag("window", window, "thesis window: outside the in-sphere [min, max] is a feature"),
+            flag("percentile", percentile, "robust window: outside the widened in-sphere percentile range"),
+            flag("gradient", gradient, "gradient magnitude above a threshold is a feature"),
+            flag("gmm", gmm, "Gaussian mixture (EM): organ-class posterior below gmm_posterior_min is a feature"),
+            choice("combine", combine, {{FeatureCombine::Any, "any"}, {FeatureCombine::All, "all"}},
+                   "combine the enabled predicates with OR (any) or AND (all)"),
+            real("percentile_lo", percentile_lo, 0.0, 50.0, "%", "lower percentile of the robust window"),
+            real("percentile_hi", percentile_hi, 50.0, 100.0, "%", "upper percentile of the robust window"),
+            real("percentile_margin_rel", percentile_margin_rel, 0.0, 10.0, "",
+                 "widening of each side of the robust window, fraction of its width"),
+            real("gradient_threshold_rel", gradient_threshold_rel, 0.0, 100.0, "1/mm",
+                 "gradient threshold per mm relative to the in-sphere percentile spread"),
+            real("gradient_floor_per_mm", gradient_floor_per_mm, 0.0, 1e6, "intensity/mm",
+                 "absolute lower bound of the gradient threshold"),
+            integer("gmm_components", gmm_components, 1, 8, "", "Gaussian components"),
+            real("gmm_neighbourhood_rel", gmm_neighbourhood_rel, 1.0, 20.0, "",
+                 "GMM sample ball radius relative to the sphere radius"),
+            integer("gmm_max_iterations", gmm_max_iterations, 1, 10000, "", "EM iterations at most"),
+            real("gmm_tolerance", gmm_tolerance, 0.0, 1.0, "nats", "EM stop: mean log-likelihood gain below this"),
+            real("gmm_variance_floor_rel", gmm_variance_floor_rel, 1e-12, 1.0, "",
+                 "variance floor, fraction of the sample variance"),
+            integer("gmm_max_samples", gmm_max_samples, 100, 100000000, "", "EM sample cap (regular subsample)"),
+            real("gmm_organ_share_min", gmm_organ_share_min, 0.0, 1.0, "",
+                 "extra components joining the organ class need this share of the in-sphere voxels"),
+            real("gmm_posterior_min", gmm_posterior_min, 0.0, 1.0, "", "organ posterior below this is a feature")};
+  }
+};
+
+struct CorrespondenceOptions {
+  //! March step along the normal; 0 = half the smallest voxel spacing.
+  double step_mm = 0.0;
+  //! Bisection steps refining the first feature sample (each halves the bracket; 10 gives step/1024).
+  int bisection_steps = 10;
+  //! Worker threads of search_all; 0 = std::thread::hardware_concurrency(). Results do not depend on it.
+  int threads = 0;
+
+  std::vector<Param> params() {
+    return {real("step_mm", step_mm, 0.0, 100.0, "mm", "ray march step; 0 = half the smallest voxel spacing"),
+            integer("bisection_steps", bisection_steps, 0, 60, "", "bisection refinements of the first hit"),
+            integer("threads", threads, 0, 1024, "", "threads of the batched search; 0 = all cores")};
+  }
+};
+
+//! Search length of iteration k (METHOD.md §3.1): L_k = max(L_0 * decay^k, floor_voxels * smallest spacing), with
+//! L_0 = initial_rel * the largest extent of the volume (0.5 = "half the volume width", the thesis).
+struct SearchScheduleOptions {
+  double initial_rel = 0.5;
+  double decay = 0.9;
+  double floor_voxels = 3.0;
+
+  std::vector<Param> params() {
+    return {real("initial_rel", initial_rel, 0.0, 2.0, "", "initial search length, fraction of the largest extent"),
+            real("decay", decay, 0.0, 1.0, "", "geometric decay of the search length per iteration"),
+            real("floor_voxels", floor_voxels, 0.0, 1000.0, "voxels", "smallest search length")};
+  }
+};
+
+}  // namespace psm
