@@ -1,18 +1,17 @@
 // Reading NIfTI / NRRD / MetaImage files through ITK into psm::Exam. ITK translation unit (psmesh_itk).
 #include <itkImageFileReader.h>
 #include <itkImageIOFactory.h>
+#include <stdlib.h>
+#include <zlib.h>
 
 #include <algorithm>
-#include <cstring>
-#include <vector>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <mutex>
 #include <sstream>
-
-#include <stdlib.h>
-#include <zlib.h>
+#include <vector>
 
 #include "pipeline/errors.h"
 #include "stages/ingest/itk_io.h"
@@ -185,17 +184,40 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
 
 //! niftilib fills a short read with whatever the buffer held, so truncated NIfTI files are caught here: the file (or
 //! its decompressed stream) must hold vox_offset + the voxel bytes the header announces.
-void check_nifti_length(const std::filesystem::path& file, const std::filesystem::path& shown, itk::ImageIOBase* io) {
+void check_nifti_length(const std::filesystem::path& file, const std::filesystem::path& shown) {
   const std::string ext = lower_extension(shown);
   if (ext != ".nii" && ext != ".nii.gz") return;
   gzFile gz = gzopen(file.c_str(), "rb");  // reads plain files as they are, too
   if (!gz) throw IoError("cannot open " + shown.string());
   std::vector<char> head(352);
   const int got = gzread(gz, head.data(), static_cast<unsigned>(head.size()));
+  // Voxel bytes as stored (bitpix x dims), not ITK's in-memory size: with scl_slope ITK reports float voxels.
+  if (got < 348) {
+    gzclose(gz);
+    throw IoError("exam is truncated or corrupt: " + shown.string() + " is shorter than a NIfTI header");
+  }
+  auto i32 = [&](int off) {
+    std::int32_t v;
+    std::memcpy(&v, head.data() + off, 4);
+    return v;
+  };
+  auto i16 = [&](int off) {
+    std::int16_t v;
+    std::memcpy(&v, head.data() + off, 2);
+    return v;
+  };
+  if (i32(0) != 348) {  // byte-swapped (or NIfTI-2) header: leave it to ITK's own checks
+    gzclose(gz);
+    return;
+  }
   float vox_offset = 352.f;
-  if (got >= 112) std::memcpy(&vox_offset, head.data() + 108, sizeof vox_offset);
-  if (!(vox_offset >= 348.f && vox_offset < 1e9f)) vox_offset = 352.f;  // byte-swapped or odd: trust ITK's checks
-  const std::uint64_t need = static_cast<std::uint64_t>(vox_offset) + io->GetImageSizeInBytes();
+  std::memcpy(&vox_offset, head.data() + 108, sizeof vox_offset);
+  if (!(vox_offset >= 348.f && vox_offset < 1e9f)) vox_offset = 352.f;
+  std::uint64_t voxels = 1;
+  const int ndim = std::clamp<int>(i16(40), 1, 7);
+  for (int a = 1; a <= ndim; ++a) voxels *= static_cast<std::uint64_t>(std::max<std::int16_t>(i16(40 + 2 * a), 1));
+  const std::uint64_t need = static_cast<std::uint64_t>(vox_offset) +
+                             voxels * static_cast<std::uint64_t>(std::max<std::int16_t>(i16(72), 8)) / 8;
   std::uint64_t have = got > 0 ? static_cast<std::uint64_t>(got) : 0;
   if (ext == ".nii") {
     std::error_code ec;
@@ -218,7 +240,8 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
 }
 
 //! MetaIO, like niftilib, only prints "data not read completely" on a short file; check the sizes from the header.
-void check_metaimage_length(const std::filesystem::path& file, const std::filesystem::path& shown, itk::ImageIOBase* io) {
+void check_metaimage_length(const std::filesystem::path& file, const std::filesystem::path& shown,
+                            itk::ImageIOBase* io) {
   const std::string ext = lower_extension(shown);
   if (ext != ".mha" && ext != ".mhd") return;
   std::ifstream in(file, std::ios::binary);
@@ -262,8 +285,9 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
 }
 
 template <class TPixel>
-typename itk::Image<TPixel, 3>::Pointer read_pixels(const std::filesystem::path& file, const std::filesystem::path& shown,
-                                                     itk::ImageIOBase* io, const char* what) {
+typename itk::Image<TPixel, 3>::Pointer read_pixels(const std::filesystem::path& file,
+                                                    const std::filesystem::path& shown, itk::ImageIOBase* io,
+                                                    const char* what) {
   using ImageType = itk::Image<TPixel, 3>;
   auto reader = itk::ImageFileReader<ImageType>::New();
   reader->SetFileName(file.string());
@@ -298,7 +322,7 @@ Loaded<T> load_checked(const std::filesystem::path& given, const char* what) {
   const std::filesystem::path& file = isolated.path();
   const CerrCapture quiet;
   auto io = open_checked(file, given, what);
-  check_nifti_length(file, given, io.GetPointer());
+  check_nifti_length(file, given);
   check_metaimage_length(file, given, io.GetPointer());
   Loaded<T> out;
   out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());

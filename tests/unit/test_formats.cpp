@@ -1,6 +1,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <fstream>
 
 #include "pipeline/errors.h"
 #include "stages/ingest/read_exam.h"
@@ -69,4 +70,23 @@ TEST_CASE("masks round-trip and the modality option overrides the heuristic", "[
   const Exam e = read_exam(dir / "v.nrrd", o);
   REQUIRE(e.info.modality == Modality::MR);
   REQUIRE(e.info.modality_source == "option");
+}
+
+TEST_CASE("NIfTI scl_slope / scl_inter are applied (stored int16 -> real values)", "[formats]") {
+  Grid g;
+  g.size = {6, 5, 4};
+  g.spacing_mm = {1.0, 1.5, 2.0};
+  Volume v(g);
+  for (std::size_t i = 0; i < v.voxels.size(); ++i) v.voxels[i] = static_cast<float>(static_cast<int>(i) * 3 - 40);
+  const auto dir = test::fresh_dir("formats-rescale");
+  write_volume(v, dir / "r.nii", StoredType::Int16);
+  {  // patch scl_slope = 2, scl_inter = -1024 into the 348-byte header (offsets 112 and 116, little endian floats)
+    std::fstream f(dir / "r.nii", std::ios::in | std::ios::out | std::ios::binary);
+    const float slope = 2.0f, inter = -1024.0f;
+    f.seekp(112);
+    f.write(reinterpret_cast<const char*>(&slope), 4);
+    f.write(reinterpret_cast<const char*>(&inter), 4);
+  }
+  const Exam e = read_exam(dir / "r.nii", {});
+  for (std::size_t i = 0; i < v.voxels.size(); ++i) REQUIRE(e.image.voxels[i] == 2.0f * v.voxels[i] - 1024.0f);
 }
