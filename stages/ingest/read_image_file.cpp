@@ -1,10 +1,11 @@
 // Reading NIfTI / NRRD / MetaImage files through ITK into psm::Exam. ITK translation unit (psmesh_itk).
-#include <itkImageFileReader.h>
+#include <itkImageIOBase.h>
 #include <itkImageIOFactory.h>
 #include <stdlib.h>
 #include <zlib.h>
 
 #include <algorithm>
+#include <type_traits>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -284,21 +285,68 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
                   " bytes of voxel data, its header announces " + std::to_string(need));
 }
 
-template <class TPixel>
-typename itk::Image<TPixel, 3>::Pointer read_pixels(const std::filesystem::path& file,
-                                                    const std::filesystem::path& shown, itk::ImageIOBase* io,
-                                                    const char* what) {
-  using ImageType = itk::Image<TPixel, 3>;
-  auto reader = itk::ImageFileReader<ImageType>::New();
-  reader->SetFileName(file.string());
-  reader->SetImageIO(io);
+//! Stored components of type S converted to T.
+template <class S, class T>
+void convert(const std::vector<char>& raw, std::vector<T>& out) {
+  const auto* src = reinterpret_cast<const S*>(raw.data());
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<T>(src[i]);
+}
+
+//! The voxels of the whole 3-D image, read by the ImageIO straight into the result (float files) or through one
+//! buffer of the stored type (others): no ITK image in between, so the peak is the result plus the stored data.
+template <class T>
+Image<T> read_voxels(const std::filesystem::path& shown, itk::ImageIOBase* io, const char* what) {
+  Image<T> out;
+  Grid& g = out.grid;
+  const unsigned dims = io->GetNumberOfDimensions();
+  itk::ImageIORegion region(dims);
+  for (unsigned a = 0; a < dims; ++a) {
+    region.SetIndex(a, 0);
+    region.SetSize(a, io->GetDimensions(a));
+  }
+  io->SetIORegion(region);
+  for (unsigned a = 0; a < 3; ++a) {
+    g.size[a] = static_cast<std::int64_t>(io->GetDimensions(a));
+    g.origin_mm[a] = io->GetOrigin(a);
+    g.spacing_mm[a] = io->GetSpacing(a);
+    const auto column = io->GetDirection(a);
+    for (unsigned r = 0; r < 3; ++r) g.direction[r][a] = r < column.size() ? column[r] : (r == a ? 1.0 : 0.0);
+  }
+  out.voxels.resize(static_cast<std::size_t>(g.voxel_count()));
+  using C = itk::IOComponentEnum;
+  const C type = io->GetComponentType();
   try {
-    reader->Update();
+    if ((type == C::FLOAT && std::is_same_v<T, float>) || (type == C::UCHAR && std::is_same_v<T, std::uint8_t>)) {
+      io->Read(out.voxels.data());
+      return out;
+    }
+    std::vector<char> raw(io->GetImageSizeInBytes());
+    if (raw.size() != out.voxels.size() * io->GetComponentSize())
+      throw IoError(std::string(what) + " has " + std::to_string(raw.size()) + " bytes of voxels for " +
+                    std::to_string(out.voxels.size()) + " voxels: " + shown.string());
+    io->Read(raw.data());
+    switch (type) {
+      case C::UCHAR: convert<std::uint8_t>(raw, out.voxels); break;
+      case C::CHAR: convert<std::int8_t>(raw, out.voxels); break;
+      case C::USHORT: convert<std::uint16_t>(raw, out.voxels); break;
+      case C::SHORT: convert<std::int16_t>(raw, out.voxels); break;
+      case C::UINT: convert<std::uint32_t>(raw, out.voxels); break;
+      case C::INT: convert<std::int32_t>(raw, out.voxels); break;
+      case C::ULONG: convert<unsigned long>(raw, out.voxels); break;
+      case C::LONG: convert<long>(raw, out.voxels); break;
+      case C::ULONGLONG: convert<unsigned long long>(raw, out.voxels); break;
+      case C::LONGLONG: convert<long long>(raw, out.voxels); break;
+      case C::FLOAT: convert<float>(raw, out.voxels); break;
+      case C::DOUBLE: convert<double>(raw, out.voxels); break;
+      default:
+        throw InvalidExam(std::string(what) + " has an unsupported voxel type " +
+                          itk::ImageIOBase::GetComponentTypeAsString(type) + ": " + shown.string());
+    }
   } catch (const itk::ExceptionObject& e) {
     throw IoError(std::string(what) + " cannot be read (truncated or corrupt?): " + shown.string() + ": " +
                   itk_bridge::one_line(e));
   }
-  return reader->GetOutput();
+  return out;
 }
 
 Modality guess_modality(const Volume& v) {
@@ -327,7 +375,7 @@ Loaded<T> load_checked(const std::filesystem::path& given, const char* what) {
   Loaded<T> out;
   out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
   out.format = format_of(io.GetPointer());
-  out.image = itk_bridge::from_itk<T>(read_pixels<T>(file, given, io.GetPointer(), what).GetPointer());
+  out.image = read_voxels<T>(given, io.GetPointer(), what);
   validate_grid(out.image.grid, (std::string(what) + " " + given.string()).c_str());
   return out;
 }
