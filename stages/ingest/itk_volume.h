@@ -1,5 +1,5 @@
 #pragma once
-// ITK <-> psm::Volume conversion. ITK translation units only (psmesh_itk): never include system Eigen next to this.
+// psm::Volume -> ITK image conversion (for the writers and the optional ITK filters). ITK translation units only (psmesh_itk): never include system Eigen next to this.
 #include <itkImage.h>
 #include <itkImportImageFilter.h>
 
@@ -8,19 +8,6 @@
 #include "pipeline/volume.h"
 
 namespace psm::itk_bridge {
-
-template <class TImage>
-Grid grid_of(const TImage* image) {
-  Grid g;
-  const auto region = image->GetLargestPossibleRegion();
-  for (unsigned a = 0; a < 3; ++a) {
-    g.size[a] = static_cast<std::int64_t>(region.GetSize()[a]);
-    g.origin_mm[a] = image->GetOrigin()[a];
-    g.spacing_mm[a] = image->GetSpacing()[a];
-    for (unsigned c = 0; c < 3; ++c) g.direction[a][c] = image->GetDirection()[a][c];
-  }
-  return g;
-}
 
 template <class TImage>
 void set_grid(TImage* image, const Grid& g) {
@@ -50,16 +37,6 @@ typename itk::Image<TOut, 3>::Pointer to_itk(const Image<T>& in) {
   std::transform(in.voxels.begin(), in.voxels.end(), image->GetBufferPointer(),
                  [](T v) { return static_cast<TOut>(v); });
   return image;
-}
-
-//! Copies an ITK image into a psm::Image<T>.
-template <class T, class TImage>
-Image<T> from_itk(const TImage* image) {
-  Image<T> out;
-  out.grid = grid_of(image);
-  const auto* p = image->GetBufferPointer();
-  out.voxels.assign(p, p + out.grid.voxel_count());
-  return out;
 }
 
 }  // namespace psm::itk_bridge

@@ -16,7 +16,6 @@
 
 #include "pipeline/errors.h"
 #include "stages/ingest/itk_io.h"
-#include "stages/ingest/itk_volume.h"
 #include "stages/ingest/read_exam.h"
 
 namespace psm {
