@@ -182,6 +182,17 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
   return io;
 }
 
+//! The ISIZE field of a gzip file's trailer: the uncompressed length modulo 2^32 (of the last member).
+std::uint32_t gzip_trailer_size(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary | std::ios::ate);
+  if (!in || in.tellg() < 18) return 0;
+  in.seekg(-4, std::ios::end);
+  unsigned char b[4] = {0, 0, 0, 0};
+  in.read(reinterpret_cast<char*>(b), 4);
+  return static_cast<std::uint32_t>(b[0]) | (static_cast<std::uint32_t>(b[1]) << 8) |
+         (static_cast<std::uint32_t>(b[2]) << 16) | (static_cast<std::uint32_t>(b[3]) << 24);
+}
+
 //! niftilib fills a short read with whatever the buffer held, so truncated NIfTI files are caught here: the file (or
 //! its decompressed stream) must hold vox_offset + the voxel bytes the header announces.
 void check_nifti_length(const std::filesystem::path& file, const std::filesystem::path& shown) {
@@ -222,6 +233,8 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
   if (ext == ".nii") {
     std::error_code ec;
     have = std::filesystem::file_size(file, ec);
+  } else if (gzip_trailer_size(file) == static_cast<std::uint32_t>(need)) {
+    have = need;  // the gzip trailer's ISIZE (length mod 2^32) agrees: no need to decompress the whole file twice
   } else {
     std::vector<char> buf(1 << 20);
     int n = 0;
