@@ -1,6 +1,6 @@
 #pragma once
 // Typed errors. Every psmesh error derives from psm::Error (a std::runtime_error) and carries the process exit code
-// the CLI returns for it; the table of exit codes in README.md is generated from ExitCode below, keep them in step.
+// the CLI returns for it. README.md lists ExitCode below as a table; tests/unit/test_exit_codes.cpp keeps them in step.
 #include <stdexcept>
 #include <string>
 

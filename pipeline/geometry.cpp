@@ -7,27 +7,6 @@
 
 namespace psm {
 
-double determinant(const Mat3& M) {
-  return M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
-         M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
-}
-
-Mat3 inverse(const Mat3& M) {
-  const double det = determinant(M);
-  if (!(std::abs(det) > 1e-300)) throw InvalidInput("inverse: singular 3x3 matrix (determinant " + std::to_string(det) + ")");
-  Mat3 R{};
-  R[0][0] = (M[1][1] * M[2][2] - M[1][2] * M[2][1]) / det;
-  R[0][1] = (M[0][2] * M[2][1] - M[0][1] * M[2][2]) / det;
-  R[0][2] = (M[0][1] * M[1][2] - M[0][2] * M[1][1]) / det;
-  R[1][0] = (M[1][2] * M[2][0] - M[1][0] * M[2][2]) / det;
-  R[1][1] = (M[0][0] * M[2][2] - M[0][2] * M[2][0]) / det;
-  R[1][2] = (M[0][2] * M[1][0] - M[0][0] * M[1][2]) / det;
-  R[2][0] = (M[1][0] * M[2][1] - M[1][1] * M[2][0]) / det;
-  R[2][1] = (M[0][1] * M[2][0] - M[0][0] * M[2][1]) / det;
-  R[2][2] = (M[0][0] * M[1][1] - M[0][1] * M[1][0]) / det;
-  return R;
-}
-
 Vec3 Grid::index_to_lps(const Vec3& ijk) const {
   const Vec3 scaled{ijk[0] * spacing_mm[0], ijk[1] * spacing_mm[1], ijk[2] * spacing_mm[2]};
   return origin_mm + mul(direction, scaled);

@@ -32,9 +32,6 @@ inline Mat3 transpose(const Mat3& M) {
   return T;
 }
 inline Mat3 identity3() { return {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}}; }
-double determinant(const Mat3& M);
-//! Inverse of a 3x3 matrix. \throw psm::InvalidInput when the matrix is singular.
-Mat3 inverse(const Mat3& M);
 
 //! Sampling grid of a volume in the world frame (LPS, millimetres), ITK's convention:
 //! lps = origin + direction * diag(spacing) * ijk, where ijk is the continuous voxel index (voxel centres at integers)
