@@ -27,6 +27,11 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
+# CHOLMOD (SuiteSparse, Debian libsuitesparse-dev): the direct_cholmod method of the Laplacian solver.
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+# CGAL 5.5 is header-only (exact predicates for the intersection guard and the tests' independent checks).
+find_package(CGAL 5.5 REQUIRED)
 
 configure_file(pipeline/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/psmesh/version.h @ONLY)
 
@@ -44,7 +49,9 @@ psmesh_target_options(psmesh_lib)
 target_include_directories(psmesh_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(psmesh_lib
   PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen Threads::Threads
-  PRIVATE psmesh_itk ${ITK_LIBRARIES} ZLIB::ZLIB)
+  PRIVATE psmesh_itk CGAL::CGAL ${ITK_LIBRARIES} ZLIB::ZLIB)
+target_include_directories(psmesh_lib SYSTEM PRIVATE ${CHOLMOD_INCLUDE_DIR})
+target_link_libraries(psmesh_lib PRIVATE ${CHOLMOD_LIBRARY})
 
 add_subdirectory(pipeline)
 add_subdirectory(stages)

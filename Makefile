@@ -33,6 +33,9 @@ sanitize-test: deps
 
 bench: build
 	$(BUILD)/bench/bench_preprocess --benchmark_counters_tabular=true
+	$(BUILD)/bench/bench_laplacian --benchmark_counters_tabular=true
+	$(BUILD)/bench/bench_deform --benchmark_counters_tabular=true
+	$(BUILD)/bench/bench_segment_cases
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD) out

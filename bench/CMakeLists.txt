@@ -6,3 +6,8 @@ foreach(src ${PSMESH_BENCH_SOURCES})
   psmesh_target_options(${name})
   target_link_libraries(${name} PRIVATE psmesh_lib benchmark::benchmark)
 endforeach()
+# bench_segment_cases runs the psmesh CLI on ../shared/data (see its header comment).
+set(PSMESH_BENCH_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real evaluation cases for bench_segment_cases")
+target_compile_definitions(bench_segment_cases PRIVATE PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
+                                                       PSMESH_DATA_DIR="${PSMESH_BENCH_DATA_DIR}")
+add_dependencies(bench_segment_cases psmesh)

@@ -30,7 +30,8 @@ struct Panel {
 
 }  // namespace
 
-RgbImage render_preview(const Volume& volume, const SeedSet& seeds, const Vec3& centre, const PreviewOptions& o) {
+RgbImage render_preview(const Volume& volume, const SeedSet& seeds, const Vec3& centre, const PreviewOptions& o,
+                        const std::vector<MaskOverlay>& overlays) {
   const Grid& g = volume.grid;
   const double px = o.pixel_mm > 0 ? o.pixel_mm : g.min_spacing_mm();
   const Box box = world_box(g);
@@ -74,6 +75,29 @@ RgbImage render_preview(const Volume& volume, const SeedSet& seeds, const Vec3& 
         const auto c = static_cast<std::uint8_t>(std::lround(255 * t));
         img.set(x0 + x, y, c, c, c);
       }
+    for (const MaskOverlay& ov : overlays) {
+      if (ov.mask == nullptr || ov.mask->empty()) continue;
+      const Grid& mg = ov.mask->grid;
+      std::vector<std::uint8_t> inside(static_cast<std::size_t>(widths[n]) * heights[n], 0);
+      for (int y = 0; y < heights[n]; ++y)
+        for (int x = 0; x < widths[n]; ++x) {
+          const Vec3 ijk = mg.lps_to_index(world_of(x, y));
+          std::array<std::int64_t, 3> v{};
+          bool in = true;
+          for (int a = 0; a < 3; ++a) {
+            v[a] = std::llround(ijk[a]);
+            in = in && v[a] >= 0 && v[a] < mg.size[a];
+          }
+          inside[static_cast<std::size_t>(y) * widths[n] + x] = in && ov.mask->at(v[0], v[1], v[2]) != 0;
+        }
+      for (int y = 0; y < heights[n]; ++y)
+        for (int x = 0; x < widths[n]; ++x) {
+          const std::uint8_t c = inside[static_cast<std::size_t>(y) * widths[n] + x];
+          const bool edge = (x + 1 < widths[n] && inside[static_cast<std::size_t>(y) * widths[n] + x + 1] != c) ||
+                            (y + 1 < heights[n] && inside[static_cast<std::size_t>(y + 1) * widths[n] + x] != c);
+          if (edge) img.set(x0 + x, y, ov.rgb[0], ov.rgb[1], ov.rgb[2]);
+        }
+    }
     for (const auto& organ : seeds)
       for (const auto& s : organ.points) {
         const int x = static_cast<int>(std::lround(p.su > 0 ? (s.lps_mm[p.u] - box.lo[p.u]) / px : (box.hi[p.u] - s.lps_mm[p.u]) / px));

@@ -38,6 +38,15 @@ std::vector<ParamGroup> Config::groups() {
       {"preprocess.crop", "region of interest around the seeds", preprocess.crop.params()},
       {"preprocess.resample", "isotropic resampling (trilinear)", preprocess.resample.params()},
       {"preprocess.smooth", "edge-preserving smoothing", preprocess.smooth.params()},
+      {"segment", "deformable-sphere segmentation", segment.params()},
+      {"segment.sphere", "initial quad-spheres", segment.deform.sphere.params()},
+      {"segment.features", "feature predicates (used with segment.features_profile=custom)",
+       segment.deform.features.params()},
+      {"segment.search", "correspondence search along vertex normals", segment.deform.search.params()},
+      {"segment.schedule", "search length schedule", segment.deform.schedule.params()},
+      {"segment.flip", "eq. 3.2 flip test", segment.deform.flip.params()},
+      {"segment.self_intersection", "global self-intersection avoidance", segment.deform.self_intersection.params()},
+      {"segment.iteration", "time step, convergence, inter-mesh test, threads", segment.deform.iteration.params()},
       {"output", "intermediate files written into the output folder", output.params()},
   };
 }

@@ -11,12 +11,14 @@
 #include "pipeline/params.h"
 #include "stages/ingest/ingest_options.h"
 #include "stages/preprocess/preprocess_options.h"
+#include "stages/segment/deform_options.h"
 
 namespace psm {
 
 struct Config {
   IngestOptions ingest;
   PreprocessOptions preprocess;
+  SegmentOptions segment;
   OutputOptions output;
 
   //! Parameter groups bound to this object's fields ("ingest", "preprocess.crop", ...). Rebuild after copying.

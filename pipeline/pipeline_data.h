@@ -8,6 +8,7 @@
 #include "pipeline/config.h"
 #include "pipeline/seeds.h"
 #include "pipeline/volume.h"
+#include "stages/segment/deform.h"
 
 namespace psm {
 
@@ -30,6 +31,12 @@ struct PipelineData {
   // preprocess: the work volume (cropped, isotropic, smoothed) in the exam's LPS frame
   std::optional<Volume> work_volume;
   IndexBox work_roi_in_exam;
+
+  // segment: the deformed meshes (one per seed, in organ order then seed order) and one mask per organ on the exam's
+  // original grid; organs[i] names DeformResult organ index i.
+  std::vector<std::string> organs;
+  std::optional<DeformResult> segmentation;
+  std::vector<Mask> organ_masks;
 };
 
 }  // namespace psm

@@ -8,7 +8,7 @@ PACKAGES=(
   libinsighttoolkit5-dev libgdcm-dev libeigen3-dev libopenmesh-dev libcgal-dev libtet1.5-dev libtinygltf-dev
   libdraco-dev catch2
   # chosen additions
-  libcli11-dev nlohmann-json3-dev libtbb-dev libbenchmark-dev zlib1g-dev
+  libcli11-dev nlohmann-json3-dev libtbb-dev libbenchmark-dev zlib1g-dev libsuitesparse-dev
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -1,4 +1,5 @@
 add_subdirectory(ingest)
 add_subdirectory(preprocess)
 add_subdirectory(segment)
+add_subdirectory(evaluate)
 target_sources(psmesh_lib PRIVATE registry.cpp)

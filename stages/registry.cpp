@@ -3,6 +3,7 @@
 #include "pipeline/errors.h"
 #include "stages/ingest/ingest_stage.h"
 #include "stages/preprocess/preprocess_stage.h"
+#include "stages/segment/segment_stage.h"
 
 namespace psm {
 
@@ -10,6 +11,7 @@ std::vector<std::unique_ptr<Stage>> pipeline_stages() {
   std::vector<std::unique_ptr<Stage>> s;
   s.push_back(std::make_unique<IngestStage>());
   s.push_back(std::make_unique<PreprocessStage>());
+  s.push_back(std::make_unique<SegmentStage>());
   return s;
 }
 

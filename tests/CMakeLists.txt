@@ -3,9 +3,9 @@ include(Catch)
 
 # Unit and integration tests that need nothing outside the repository.
 file(GLOB PSMESH_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
-add_executable(psmesh_tests main.cpp support/test_support.cpp ${PSMESH_TEST_SOURCES})
+add_executable(psmesh_tests main.cpp support/test_support.cpp support/synthetic_volumes.cpp support/cgal_oracle.cpp ${PSMESH_TEST_SOURCES})
 psmesh_target_options(psmesh_tests)
-target_link_libraries(psmesh_tests PRIVATE psmesh_lib Catch2::Catch2 ${ITK_LIBRARIES})
+target_link_libraries(psmesh_tests PRIVATE psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES})
 target_include_directories(psmesh_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(psmesh_tests PRIVATE
   PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
@@ -19,9 +19,9 @@ set(PSMESH_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real evalua
 get_filename_component(PSMESH_DATA_DIR "${PSMESH_DATA_DIR}" ABSOLUTE)
 file(GLOB PSMESH_DATA_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/data/*.cpp)
 if(EXISTS "${PSMESH_DATA_DIR}/README.md")
-  add_executable(psmesh_data_tests main.cpp support/test_support.cpp ${PSMESH_DATA_TEST_SOURCES})
+  add_executable(psmesh_data_tests main.cpp support/test_support.cpp support/synthetic_volumes.cpp support/cgal_oracle.cpp ${PSMESH_DATA_TEST_SOURCES})
   psmesh_target_options(psmesh_data_tests)
-  target_link_libraries(psmesh_data_tests PRIVATE psmesh_lib Catch2::Catch2 ${ITK_LIBRARIES})
+  target_link_libraries(psmesh_data_tests PRIVATE psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES})
   target_include_directories(psmesh_data_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(psmesh_data_tests PRIVATE
     PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"

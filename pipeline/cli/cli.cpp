@@ -44,6 +44,10 @@ void add_pipeline_options(CLI::App& sub, PipelineArgs& a) {
       ->check(CLI::IsMember({"auto", "bar", "lines", "none"}))
       ->capture_default_str();
   sub.add_flag("-q,--quiet", a.quiet, "no progress or informational output (errors still go to stderr)");
+  sub.add_flag_callback(
+      "--dump-iterations", [&a] { a.command.overrides.push_back("output.dump_iterations=true"); },
+      "write every mesh after every segment iteration into segment/iterations/ (same as "
+      "--output.dump_iterations true)");
   // Every parameter of every stage as --group.key VALUE, with its default, unit and range in the help text.
   Config defaults;
   for (auto& g : defaults.groups())
@@ -110,6 +114,13 @@ int main(int argc, char** argv) {
   auto* demo = app.add_subcommand("demo", "phantom into DIR/sample, then the whole pipeline into DIR/result");
   demo->add_option("-o,--output", demo_out, "output folder")->capture_default_str();
 
+  std::string eval_test, eval_reference, eval_exam, eval_preview;
+  auto* evaluate = app.add_subcommand("evaluate", "compare a mask with a reference mask: Dice, ASSD, SLIVER07 (JSON)");
+  evaluate->add_option("test", eval_test, "segmentation mask (e.g. OUT/liver_mask.nii.gz)")->required();
+  evaluate->add_option("reference", eval_reference, "reference mask on the same grid")->required();
+  evaluate->add_option("--exam", eval_exam, "the exam, for --preview");
+  evaluate->add_option("--preview", eval_preview, "write a PNG: test outlined green, reference red (needs --exam)");
+
   bool params_json = false;
   auto* params = app.add_subcommand("params", "list every parameter with its default, unit and range");
   params->add_flag("--json", params_json, "as JSON");
@@ -136,6 +147,8 @@ int main(int argc, char** argv) {
       run_phantom_command(phantom, phantom_out, kProgressStyles.at(phantom_progress));
     } else if (demo->parsed()) {
       run_demo_command(demo_out, ProgressStyle::Auto);
+    } else if (evaluate->parsed()) {
+      std::cout << run_evaluate_command(eval_test, eval_reference, eval_exam, eval_preview).dump(1) << "\n";
     } else if (params->parsed()) {
       std::cout << describe_parameters(params_json);
     } else {

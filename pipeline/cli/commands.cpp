@@ -7,6 +7,9 @@
 #include "pipeline/report.h"
 #include "pipeline/runner.h"
 #include "pipeline/staged_output.h"
+#include "export/preview.h"
+#include "stages/evaluate/metrics.h"
+#include "stages/ingest/read_exam.h"
 #include "stages/registry.h"
 
 namespace psm::cli {
@@ -116,6 +119,41 @@ std::string describe_parameters(bool as_json) {
         << "  (" << p.range_text() << ")\n      " << p.doc << "\n";
   }
   return s.str();
+}
+
+nlohmann::json run_evaluate_command(const std::filesystem::path& test_mask, const std::filesystem::path& reference_mask,
+                                    const std::filesystem::path& exam, const std::filesystem::path& preview_png) {
+  const Mask test = read_mask(test_mask);
+  const Mask reference = read_mask(reference_mask);
+  const SegmentationMetrics m = compare_masks(test, reference);
+  if (!exam.empty() && !preview_png.empty()) {
+    const Exam e = read_exam(exam, IngestOptions{});
+    Vec3 c{0, 0, 0};
+    std::int64_t n = 0;
+    for (std::int64_t k = 0; k < reference.grid.size[2]; ++k)
+      for (std::int64_t j = 0; j < reference.grid.size[1]; ++j)
+        for (std::int64_t i = 0; i < reference.grid.size[0]; ++i)
+          if ((reference.at(i, j, k) != 0) != (test.at(i, j, k) != 0)) c = c + Vec3{double(i), double(j), double(k)}, ++n;
+    const Vec3 centre = reference.grid.index_to_lps(n ? (1.0 / double(n)) * c : 0.5 * Vec3{double(reference.grid.size[0]),
+                                                    double(reference.grid.size[1]), double(reference.grid.size[2])});
+    PreviewOptions view;
+    view.auto_window = e.info.modality != Modality::CT;
+    write_png(render_preview(e.image, {}, centre, view, {{&test, {0, 255, 0}}, {&reference, {255, 0, 0}}}), preview_png);
+  }
+  const Sliver07Scores s = sliver07_scores(m);
+  return {{"test", test_mask.string()},
+          {"reference", reference_mask.string()},
+          {"dice", m.dice},
+          {"jaccard", m.jaccard},
+          {"voe_percent", m.voe_percent},
+          {"rvd_percent", m.rvd_percent},
+          {"assd_mm", m.assd_mm},
+          {"rmssd_mm", m.rmssd_mm},
+          {"max_sd_mm", m.max_sd_mm},
+          {"volume_test_ml", m.volume_test_ml},
+          {"volume_reference_ml", m.volume_reference_ml},
+          {"sliver07_scores", {{"voe", s.voe}, {"rvd", s.rvd}, {"assd", s.assd}, {"rmssd", s.rmssd},
+                               {"max_sd", s.max_sd}, {"total", s.total}}}};
 }
 
 }  // namespace psm::cli

@@ -31,6 +31,14 @@ void run_phantom_command(const PhantomOptions& options, const std::filesystem::p
 //! The README's demo: phantom into DIR/sample, the whole pipeline on its liver seeds into DIR/result.
 void run_demo_command(const std::filesystem::path& output_dir, ProgressStyle progress);
 
+//! Compares a segmentation mask with a reference mask (same grid; the first label of each, non-zero = object) and
+//! returns the SLIVER07 metrics and scores as JSON. 	hrow psm::InputNotFound, psm::IoError, psm::InvalidInput.
+//! With `exam` and `preview_png` set, also writes a QA picture: the exam's three planes through the centre of the
+//! disagreement (the centroid of the voxels where test and reference differ), test outlined green, reference red.
+nlohmann::json run_evaluate_command(const std::filesystem::path& test_mask, const std::filesystem::path& reference_mask,
+                                    const std::filesystem::path& exam = {},
+                                    const std::filesystem::path& preview_png = {});
+
 //! Text table (or JSON) of every parameter with default, unit, range and documentation.
 std::string describe_parameters(bool as_json);
 

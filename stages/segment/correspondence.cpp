@@ -29,18 +29,73 @@ RayHit search_along_normal(const FeatureModel& model, const Volume& volume, cons
 
   RayHit hit;
   hit.target_lps = origin_lps;
-  if (is_feature_index(model, volume, o)) {
-    hit.outcome = g.contains_index(o) ? RayOutcome::Feature : RayOutcome::Border;
-    hit.origin_is_feature = true;
-    return hit;
-  }
   double t_prev = 0.0;
   const auto n_steps = static_cast<long>(std::ceil(max_length_mm / step - 1e-9));
-  for (long s = 1; s <= n_steps; ++s) {
+  const IntensityWindow range =
+      options.skip_bright_mm > 0.0 ? organ_intensity_range(model) : IntensityWindow{0.0, 0.0};
+  // Bright-run skipping: from the feature sample s, the run of feature samples must stay >= range.lo, exceed
+  // range.hi somewhere, end within skip_bright_mm and be followed by resume_mm of non-feature samples (looked at even
+  // beyond the search length). Returns the step index to continue from, or -1.
+  auto passable_bright_run = [&](long s) -> long {
+    const long max_run = static_cast<long>(std::floor(options.skip_bright_mm / step + 1e-9));
+    const long resume = std::max(1L, static_cast<long>(std::ceil(options.resume_mm / step - 1e-9)));
+    bool bright = false;
+    long r = s;
+    for (; r - s <= max_run; ++r) {
+      const Vec3 p = at(static_cast<double>(r) * step);
+      if (!g.contains_index(p)) return -1;
+      if (!is_feature_index(model, volume, p)) break;
+      const double v = sample_trilinear(volume, p);
+      if (v < range.lo) return -1;
+      bright = bright || v > range.hi;
+    }
+    if (!bright || r - s > max_run) return -1;
+    for (long q = r; q < r + resume; ++q)
+      if (is_feature_index(model, volume, at(static_cast<double>(q) * step))) return -1;
+    return r + resume - 1;
+  };
+  const long persist = options.persist_voxels > 0.0
+                           ? std::max(1L, static_cast<long>(std::ceil(options.persist_voxels * g.min_spacing_mm() / step - 1e-9)))
+                           : 0;
+  long first = 1;
+  if (is_feature_index(model, volume, o)) {
+    // A vertex already inside a passable bright run (it was sent past a vessel) searches on beyond it.
+    const long resume_at = options.skip_bright_mm > 0.0 && g.contains_index(o) ? passable_bright_run(0) : -1;
+    if (resume_at < 0) {
+      hit.outcome = g.contains_index(o) ? RayOutcome::Feature : RayOutcome::Border;
+      hit.origin_is_feature = true;
+      return hit;
+    }
+    if (resume_at >= n_steps) return hit;  // passes beyond the search length: solitary
+    first = resume_at + 1;
+    t_prev = std::min(max_length_mm, static_cast<double>(resume_at) * step);
+  }
+  for (long s = first; s <= n_steps; ++s) {
     const double t = std::min(max_length_mm, static_cast<double>(s) * step);
     if (!is_feature_index(model, volume, at(t))) {
       t_prev = t;
       continue;
+    }
+    if (persist > 0) {  // speckle: the run of feature samples ends within the persistence length
+      bool transient = false;
+      for (long q = s + 1; q <= s + persist; ++q)
+        if (!is_feature_index(model, volume, at(static_cast<double>(q) * step))) {
+          transient = true;
+          break;
+        }
+      if (transient) {
+        t_prev = t;
+        continue;
+      }
+    }
+    if (options.skip_bright_mm > 0.0 && s < n_steps) {
+      const long resume_at = passable_bright_run(s);
+      if (resume_at > 0) {
+        if (resume_at >= n_steps) return hit;  // passes beyond the search length: solitary
+        s = resume_at;
+        t_prev = std::min(max_length_mm, static_cast<double>(s) * step);
+        continue;
+      }
     }
     double lo = t_prev, hi = t;  // lo: not a feature, hi: a feature
     for (int b = 0; b < options.bisection_steps; ++b) {
@@ -50,9 +105,49 @@ RayHit search_along_normal(const FeatureModel& model, const Volume& volume, cons
     hit.distance_mm = 0.5 * (lo + hi);
     hit.target_lps = origin_lps + hit.distance_mm * unit_normal;
     hit.outcome = g.contains_index(at(hi)) ? RayOutcome::Feature : RayOutcome::Border;
+    if (hit.outcome == RayOutcome::Feature && options.edge_refine_voxels > 0.0) {
+      hit.target_lps = refine_edge(model, volume, origin_lps + lo * unit_normal, unit_normal, options);
+      hit.distance_mm = norm(hit.target_lps - origin_lps);
+    }
     return hit;
   }
   return hit;  // solitary
+}
+
+Vec3 refine_edge(const FeatureModel& model, const Volume& volume, const Vec3& inside_lps, const Vec3& unit_dir,
+                 const CorrespondenceOptions& options) {
+  const Grid& g = volume.grid;
+  const double range_mm = options.edge_refine_voxels * g.min_spacing_mm();
+  if (!(range_mm > 0.0)) return inside_lps;
+  const Vec3 o = g.lps_to_index(inside_lps);
+  const Vec3 d = g.lps_to_index(inside_lps + unit_dir) - o;
+  const double step = 0.25 * g.min_spacing_mm();
+  const auto n = static_cast<long>(std::ceil(range_mm / step - 1e-9));
+  const double in = organ_reference_intensity(model);
+  double out = in;
+  std::vector<double> profile(static_cast<std::size_t>(n + 1));
+  long valid = -1;
+  for (long s = 0; s <= n; ++s) {
+    const Vec3 p = o + (static_cast<double>(s) * step) * d;
+    if (!g.contains_index(p)) break;
+    profile[static_cast<std::size_t>(s)] = sample_trilinear(volume, p);
+    valid = s;
+    if (std::abs(profile[static_cast<std::size_t>(s)] - in) > std::abs(out - in)) out = profile[static_cast<std::size_t>(s)];
+  }
+  if (valid < 1 || out == in) return inside_lps;
+  const double half = 0.5 * (in + out);
+  const double side = in - half;  // the organ side of the half level has (value - half) * side > 0
+  for (long s = 0; s <= valid; ++s) {
+    if ((profile[static_cast<std::size_t>(s)] - half) * side > 0.0) continue;
+    if (s == 0) return inside_lps;  // already beyond the half level
+    double lo = static_cast<double>(s - 1) * step, hi = static_cast<double>(s) * step;
+    for (int b = 0; b < 6; ++b) {
+      const double mid = 0.5 * (lo + hi);
+      ((sample_trilinear(volume, o + mid * d) - half) * side > 0.0 ? lo : hi) = mid;
+    }
+    return inside_lps + (0.5 * (lo + hi)) * unit_dir;
+  }
+  return inside_lps;
 }
 
 std::vector<RayHit> search_all(const FeatureModel& model, const Volume& volume, const std::vector<Vec3>& origins_lps,

@@ -32,6 +32,13 @@ struct RayHit {
 RayHit search_along_normal(const FeatureModel& model, const Volume& volume, const Vec3& origin_lps,
                            const Vec3& unit_normal, double max_length_mm, const CorrespondenceOptions& options);
 
+//! Edge localisation (CorrespondenceOptions::edge_refine_voxels): from `inside_lps` (a point on the organ side of a
+//! window exit) along `unit_dir`, the profile is sampled up to R = edge_refine_voxels * smallest spacing; with I_in the
+//! organ's mean intensity (organ_reference_intensity) and I_out the sample farthest from it, the result is the first
+//! point where the profile crosses (I_in + I_out) / 2, bisected; `inside_lps` itself when there is no crossing or R = 0.
+Vec3 refine_edge(const FeatureModel& model, const Volume& volume, const Vec3& inside_lps, const Vec3& unit_dir,
+                 const CorrespondenceOptions& options);
+
 //! search_along_normal for every (origins[i], normals[i]); parallel over contiguous vertex blocks with std::thread,
 //! bit-identical for any thread count (rays are independent). \throw psm::InvalidInput when the sizes differ.
 std::vector<RayHit> search_all(const FeatureModel& model, const Volume& volume, const std::vector<Vec3>& origins_lps,

@@ -343,6 +343,24 @@ std::vector<std::uint8_t> classify_points(const FeatureModel& model, const Volum
   return out;
 }
 
+IntensityWindow organ_intensity_range(const FeatureModel& model) {
+  const auto has = [&](FeatureKind k) { return std::find(model.kinds.begin(), model.kinds.end(), k) != model.kinds.end(); };
+  if (has(FeatureKind::Percentile)) return model.percentile;
+  if (has(FeatureKind::Window)) return model.window;
+  IntensityWindow w{std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+  for (const SeedSphereStats& s : model.seeds) w.lo = std::min(w.lo, s.min), w.hi = std::max(w.hi, s.max);
+  return w;
+}
+
+double organ_reference_intensity(const FeatureModel& model) {
+  double sum = 0.0, count = 0.0;
+  for (const SeedSphereStats& s : model.seeds) {
+    sum += s.mean * static_cast<double>(s.voxel_count);
+    count += static_cast<double>(s.voxel_count);
+  }
+  return count > 0.0 ? sum / count : 0.0;
+}
+
 std::string describe(const FeatureModel& model) {
   std::ostringstream s;
   const char* op = model.combine == FeatureCombine::Any ? " OR " : " AND ";

@@ -84,6 +84,13 @@ bool is_feature(const FeatureModel& model, const Volume& volume, const Vec3& lps
 std::vector<std::uint8_t> classify_points(const FeatureModel& model, const Volume& volume,
                                           const std::vector<Vec3>& points_lps);
 
+//! The organ's intensity range [lo, hi] as the predicates see it: the percentile window when enabled, else the
+//! min/max window when enabled, else the pooled in-sphere [min, max].
+IntensityWindow organ_intensity_range(const FeatureModel& model);
+
+//! Mean intensity of the voxels inside the seed spheres (pooled).
+double organ_reference_intensity(const FeatureModel& model);
+
 //! Organ-class posterior of the GMM at an intensity (1 when the GMM is not fitted).
 double gmm_organ_posterior(const FeatureModel& model, double intensity);
 

@@ -3,15 +3,40 @@
 // delta_i = (1/|N_i|) sum_{j in N_i} v_j - v_i. The deformation minimises ||L V' - Delta||^2 + w^2 ||P V' - V_p||^2 per
 // coordinate, i.e. solves the normal equations (L^T L + w^2 P^T P) V' = L^T Delta + w^2 P^T V_p.
 //
-// Factorisation strategy (the psmesh decision of §3.5): the pattern of L^T L + w^2 P^T P is the pattern of L^T L
-// (constraints only add to its diagonal, which L^T L always holds), so LaplacianSolver runs SimplicialLDLT's
-// analyzePattern (AMD ordering + elimination tree) once at construction and each solve() only refactorises numerically
-// and back-substitutes x, y, z as one 3-column right-hand side. Measured (Release, 30 % of vertices constrained,
-// the [segment_bench] test in tests/unit/test_segment_sphere.cpp, on a shared 2-core machine under load, so +-40 %):
-//   side 32 (6144 vertices):  refactor 53-92 ms/solve, compute() every time 61-98 ms/solve
-//   side 64 (24576 vertices): refactor 560-1010 ms/solve, compute() every time 593-1080 ms/solve
-// so the reuse saves only ~6-13 %: the numeric LDLT of the 2-ring pattern dominates. The analysis costs ~30 / ~150 ms
-// once at construction.
+// The pattern of A = L^T L + w^2 P^T P is that of L^T L (constraints only add to its diagonal). The direct methods run
+// the symbolic analysis once and refactorise numerically per solve, x, y, z as one 3-column right-hand side; that is
+// exact up to rounding but the numeric factorisation of the 2-ring pattern costs O(V^1.5). The default, cg_warm, runs
+// conjugate gradients from the caller's guess (the current positions or the previous solution): A is applied as L^T
+// (L X) + w^2 P^T P X, preconditioned by its diagonal (Jacobi). Where some vertex lies >= cg_deflation_hops from every
+// constraint (a large solitary patch: its smooth modes have eigenvalues ~ diameter^-4, so plain iterations grow like
+// diameter^2) the aggregates of 5 vertices without a constraint, smoothed twice by neighbour averaging, span a coarse
+// space solved exactly each iteration (deflated CG, Saad et al. 2000). Each coordinate column stops when its error
+// estimate ||D^-1/2 r|| / (theta sqrt(min D)) <= cg_tolerance_mm (D = diag A, theta = smallest Ritz value of CG's
+// Lanczos matrix; deflated, times the norm of the oblique coarse projector, as the error is only A-orthogonal to the
+// coarse space); not converged in cg_max_iterations, or any breakdown, falls back to the direct LDLT, so the result is
+// never an unconverged iterate. Deterministic: sequential, fixed order, no state carried between solves.
+//
+// Measured, one run of bench/bench_laplacian (Release, shared 2-core machine at load ~5, CPU ms per solve), 30 mm
+// sphere, warm start = the exact solution of the previous system (10 % of the constraint flags flipped, targets moved
+// <= 0.6 mm); err = max |x - x_ldlt| over vertices (mm); patterns: 30/70/95 % of the vertices constrained at random,
+// cap = a contiguous 20 % cap without constraints and 70 % elsewhere:
+//                        r30              r70              r95              cap
+//   side 32 (6144 vertices; construct: ldlt 22 ms, cholmod 6 ms, cg_warm 2 ms)
+//   direct_ldlt          32.3             31.3             31.8             30.7
+//   direct_cholmod       35.1             35.7             53.5             52.9        (err <= 1.1e-9)
+//   cg_warm              6.3 (69 it)      3.1 (32 it)      2.3 (23 it)      15.5 (62 it, deflated)
+//     err                5.7e-6           6.4e-6           1.4e-5           3.3e-7
+//   plain Jacobi-CG      6.2              3.1              2.2              112 (973 it)
+//   side 64 (24576 vertices; construct: ldlt 28 ms, cholmod 25 ms, cg_warm 9 ms)
+//   direct_ldlt          325              325              327              328
+//   direct_cholmod       272              271              273              347         (err <= 1.9e-8)
+//   cg_warm              34.6 (88 it)     16.4 (40 it)     10.4 (24 it)     65.7 (77 it, deflated)
+//     err                6.9e-6           1.0e-5           1.5e-5           5.5e-7
+//   plain Jacobi-CG      35.3             17.5             10.5             1376 (3738 it)
+// So cg_warm is 5-31x faster than the refactorisation (2x and 5x for the cap), and its error stays 7-300x below the
+// 1e-4 mm default (the column 2-norm errors, which the estimate bounds, are 0.05-0.4 of it). Warm-started from the
+// current positions instead it takes ~15 % more iterations. CHOLMOD's supernodal LLT gains nothing here: this
+// machine's BLAS is the reference one and the factors are small (nnz(L) ~ 0.5 M at side 32); kept as an option.
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -28,10 +53,20 @@ std::vector<Vec3> laplacian_coordinates(const std::vector<std::array<std::int32_
 std::vector<Vec3> laplacian_coordinates(const std::vector<std::vector<std::int32_t>>& neighbours,
                                         const std::vector<Vec3>& positions);
 
-//! How LaplacianSolver::solve factorises (both give the same result up to rounding).
+//! How the direct methods factorise (both give the same result up to rounding).
 enum class Factorisation {
-  analyse_once,        //!< symbolic analysis at construction, numeric refactorisation per solve (default)
+  analyse_once,        //!< symbolic analysis once, numeric refactorisation per solve (default)
   compute_each_solve,  //!< full analyse + factorise per solve: for benchmarking and as a fallback
+};
+
+//! How LaplacianSolver::solve solves the normal equations.
+enum class LaplacianMethod {
+  direct_ldlt,     //!< Eigen SimplicialLDLT (AMD ordering); exact up to rounding
+  direct_cholmod,  //!< CHOLMOD supernodal LLT (its default ordering, the system BLAS); exact up to rounding
+  //! Default. With an initial guess: preconditioned conjugate gradients from it (see the top of this header), stopped
+  //! when the estimated error of every coordinate is below cg_tolerance_mm; not converged within cg_max_iterations
+  //! (or any breakdown) falls back to direct_ldlt. Without an initial guess: direct_ldlt.
+  cg_warm,
 };
 
 struct LaplacianOptions {
@@ -39,7 +74,20 @@ struct LaplacianOptions {
   //! mm). 1.0 is Sorkine's and the thesis's plain [L; P] system: constraints are soft and the constrained vertices
   //! miss their targets by at most ||L V_c - Delta|| / w for any V_c meeting them. Must be finite and > 0.
   double constraint_weight = 1.0;
+  //! Direct solves only (direct_* and the direct solves of cg_warm). The symbolic analysis of cg_warm is done at its
+  //! first direct solve rather than at construction.
   Factorisation factorisation = Factorisation::analyse_once;
+  LaplacianMethod method = LaplacianMethod::cg_warm;
+  //! cg_warm: stop when the estimated error ||x - x*||_2 of each coordinate column (x, y, z over all vertices; x* the
+  //! exact solution), mm, is at most this; then every coordinate of every vertex is within it and every vertex within
+  //! sqrt(3) times it. An estimate, not a proof: its Ritz value approaches the smallest eigenvalue from above (see the
+  //! top of this header; measured, the true column errors are 0.05-0.4 of it). Must be finite and > 0.
+  double cg_tolerance_mm = 1e-4;
+  //! cg_warm: CG iterations at most before the direct fallback; >= 0 (0 = always fall back).
+  int cg_max_iterations = 300;
+  //! cg_warm: deflate (add the aggregation coarse space) when some vertex lies at least this many mesh edges (hops)
+  //! from every constrained vertex; >= 0 (0 = always, a huge value = never).
+  int cg_deflation_hops = 6;
 };
 
 //! A positional constraint: vertex `vertex` should move to `target_lps_mm`.
@@ -48,8 +96,20 @@ struct Constraint {
   Vec3 target_lps_mm{0, 0, 0};
 };
 
-//! Least-squares Laplacian deformation over a fixed connectivity. Construct once per mesh (builds L, L^T L and the
-//! symbolic factorisation), then call solve() every iteration. One object per sphere; solve() is not reentrant.
+//! What the last LaplacianSolver::solve did.
+struct LaplacianSolveReport {
+  //! The method that produced the result: cg_warm, or the direct method (also after a cg_warm fallback).
+  LaplacianMethod method = LaplacianMethod::direct_ldlt;
+  bool warm_started = false;          //!< CG ran from the initial guess (cg_warm with a guess)
+  bool deflated = false;              //!< CG used the aggregation coarse space (see cg_deflation_hops)
+  bool fell_back = false;             //!< CG did not converge (or broke down) and the direct solve gave the result
+  int cg_iterations = 0;              //!< CG iterations, max over the three coordinates
+  double cg_error_estimate_mm = 0.0;  //!< the stopping estimate at the end, max over the coordinates
+};
+
+//! Least-squares Laplacian deformation over a fixed connectivity. Construct once per mesh (builds L, L^T L and, for
+//! the direct methods, the symbolic factorisation), then call solve() every iteration. One object per sphere;
+//! solve() is not reentrant. No threads of its own (CHOLMOD may use OpenMP inside, deterministically).
 class LaplacianSolver {
  public:
   //! \throw psm::InvalidInput on bad neighbour lists (see laplacian_coordinates) or options.
@@ -65,10 +125,17 @@ class LaplacianSolver {
 
   //! New positions V' (LPS mm, #V) for the target Laplacian coordinates `delta` (#V; the caller sets delta = 0 for
   //! mesh-intersecting vertices) and the positional constraints (a vertex constrained twice gets both rows).
-  //! \throw psm::InvalidInput on a size mismatch, a bad vertex index or non-finite input.
+  //! `initial_guess` (#V, LPS mm, optional): where cg_warm starts, e.g. the current positions or the previous
+  //! solution; the direct methods only validate it. The result is a function of the arguments alone (not of earlier
+  //! calls) and bit-identical for equal arguments.
+  //! \throw psm::InvalidInput on a size mismatch, a bad vertex index or non-finite input (initial guess included).
   //! \throw psm::SolverError when the system is singular (some connected component of the mesh has no constraint,
-  //! e.g. no constraints at all: L^T L has rank N - #components) or Eigen's factorisation or solve fails.
-  std::vector<Vec3> solve(const std::vector<Vec3>& delta, const std::vector<Constraint>& constraints);
+  //! e.g. no constraints at all: L^T L has rank N - #components) or the (direct) factorisation or solve fails.
+  std::vector<Vec3> solve(const std::vector<Vec3>& delta, const std::vector<Constraint>& constraints,
+                          const std::vector<Vec3>* initial_guess = nullptr);
+
+  //! What the last successful solve() did (method, CG iterations, fallback).
+  const LaplacianSolveReport& last_report() const;
 
  private:
   struct Impl;

@@ -22,7 +22,7 @@ struct FeatureOptions {
   double percentile_lo = 2.0;
   double percentile_hi = 98.0;
   //! Each side of the percentile window is widened by this fraction of (p_hi - p_lo).
-  double percentile_margin_rel = 0.1;
+  double percentile_margin_rel = 0.25;
 
   //! Gradient threshold per mm, relative to the in-sphere spread (p_hi - p_lo of the in-sphere intensities):
   //! threshold = max(gradient_threshold_rel * spread, gradient_floor_per_mm) intensity units per mm.
@@ -80,13 +80,37 @@ struct CorrespondenceOptions {
   double step_mm = 0.0;
   //! Bisection steps refining the first feature sample (each halves the bracket; 10 gives step/1024).
   int bisection_steps = 10;
+  //! psmesh addition for bright structures inside an organ (contrast-filled vessels in CT, bright spots in MR): when
+  //! the first run of feature samples along a ray is "bright" (every sample at or above the organ's lower intensity
+  //! bound, at least one above its upper bound: see organ_intensity_range in features.h), no longer than
+  //! skip_bright_mm and followed by at least resume_mm of non-feature samples, the ray passes it and searches on.
+  //! 0 = off (the thesis: the first feature is the target; segment.features_profile=thesis sets 0).
+  double skip_bright_mm = 12.0;
+  //! psmesh addition against noise: a feature sample counts only when the samples following it along the ray stay
+  //! features for persist_voxels (x the smallest spacing); shorter runs are speckle inside the organ and the ray
+  //! marches on. 0 = off (the thesis: any feature sample stops the ray).
+  double persist_voxels = 1.5;
+  //! psmesh addition: the feature predicates fire where the intensity leaves the organ's window, which lies inside
+  //! the blurred edge (about a voxel short of the 50 % partial-volume surface a ground truth marks). With this > 0 a
+  //! hit moves on along the ray to where the profile crosses half-way between the organ's mean intensity and the
+  //! most different value within edge_refine_voxels beyond the hit (see refine_edge). 0 = off (the thesis).
+  double edge_refine_voxels = 2.0;
+  double resume_mm = 3.0;
   //! Worker threads of search_all; 0 = std::thread::hardware_concurrency(). Results do not depend on it.
   int threads = 0;
 
+  //! (threads is set by the segment stage from segment.iteration.threads, so it is no parameter of its own)
   std::vector<Param> params() {
     return {real("step_mm", step_mm, 0.0, 100.0, "mm", "ray march step; 0 = half the smallest voxel spacing"),
             integer("bisection_steps", bisection_steps, 0, 60, "", "bisection refinements of the first hit"),
-            integer("threads", threads, 0, 1024, "", "threads of the batched search; 0 = all cores")};
+            real("skip_bright_mm", skip_bright_mm, 0.0, 1000.0, "mm",
+                 "rays pass bright feature runs up to this long (vessels inside the organ); 0 = off"),
+            real("persist_voxels", persist_voxels, 0.0, 100.0, "voxels",
+                 "a feature must persist this far along the ray to stop it (speckle is passed); 0 = off"),
+            real("edge_refine_voxels", edge_refine_voxels, 0.0, 20.0, "voxels",
+                 "move hits to the half-way crossing of the edge profile within this far; 0 = off"),
+            real("resume_mm", resume_mm, 0.0, 1000.0, "mm",
+                 "non-feature length needed after a bright run for the ray to pass it")};
   }
 };
 

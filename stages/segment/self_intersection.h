@@ -36,13 +36,13 @@ struct SelfIntersectionOptions {
   //! Worker threads over contiguous vertex blocks; 0 = all cores. The result does not depend on it.
   int threads = 0;
 
+  //! (threads is set by the segment stage from segment.iteration.threads, so it is no parameter of its own)
   std::vector<Param> params() {
     return {real("tau", tau, -1.0, 0.999999, "", "self-intersection pair test: direction cosine at or below flips"),
             choice("marking", marking,
                    {{IntersectionMarking::BothEnds, "both"}, {IntersectionMarking::BallOwner, "ball_owner"}},
                    "mark both vertices of a failing pair, or only the one whose projection ball caught the other"),
-            real("cell_size_mm", cell_size_mm, 0.0, 1e6, "mm", "hash-grid cell edge; 0 = automatic"),
-            integer("threads", threads, 0, 1024, "", "threads of the self-intersection check; 0 = all cores")};
+            real("cell_size_mm", cell_size_mm, 0.0, 1e6, "mm", "hash-grid cell edge; 0 = automatic")};
   }
 };
 

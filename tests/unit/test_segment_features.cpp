@@ -1,5 +1,6 @@
 // Segment groundwork: feature predicates (window, percentile, gradient, GMM, combinations), correspondence search
 // along normals, the batched parallel search and the search-length schedule, on synthetic spheres built here.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdio>
@@ -171,7 +172,8 @@ TEST_CASE("fit_feature_model rejects bad input with typed errors", "[segment]") 
 TEST_CASE("ray search finds the boundary at sub-voxel precision, solitary and border cases", "[segment]") {
   const Volume v = sphere_volume(100, 0, 0, 0);
   const FeatureModel m = fit_feature_model(v, {kCentre}, 8.0, FeatureOptions{});
-  const CorrespondenceOptions o{.step_mm = 1.0, .bisection_steps = 10};
+  const CorrespondenceOptions o{
+      .step_mm = 1.0, .bisection_steps = 10, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0};
   for (const Vec3& d : std::vector<Vec3>{{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, 0, -1}}) {
     const RayHit h = search_along_normal(m, v, kCentre, d, 32.0, o);
     std::printf("[segment] ray (%g, %g, %g): distance %.4f mm\n", d[0], d[1], d[2], h.distance_mm);
@@ -265,7 +267,9 @@ TEST_CASE("window AND gradient suppresses early stops on noise inside the organ"
   const FeatureModel both = fit_feature_model(v, {kCentre}, 2.0, o);
   const auto dirs = directions(2000);
   const std::vector<Vec3> origins(dirs.size(), kCentre);
-  const CorrespondenceOptions co{.step_mm = 0.5, .threads = 2};
+  // the thesis search (no psmesh additions): these cases are about the predicates
+  const CorrespondenceOptions co{
+      .step_mm = 0.5, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0, .threads = 2};
   auto early = [&](const FeatureModel& m, double* mean_err) {
     const auto hits = search_all(m, v, origins, dirs, 30.0, co);
     int count = 0;
@@ -300,7 +304,7 @@ TEST_CASE("bright vessel touching the seed sphere: percentile stops at it, GMM w
   });
   v.at(29, 32, 32) = -5.0f;
   const Vec3 px{1, 0, 0};
-  const CorrespondenceOptions co{.step_mm = 0.5};
+  const CorrespondenceOptions co{.step_mm = 0.5, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0};
   auto ray = [&](const FeatureModel& m) { return search_along_normal(m, v, kCentre, px, 30.0, co).distance_mm; };
 
   const FeatureModel window = fit_feature_model(v, {kCentre}, 8.0, only(true, false, false, false));
@@ -324,4 +328,53 @@ TEST_CASE("bright vessel touching the seed sphere: percentile stops at it, GMM w
   CHECK(gmm.gmm_organ.size() == 2);
   CHECK(std::abs(ray(gmm) - 20.0) < 1.0);
   CHECK(std::abs(ray(pct_and_gmm) - 20.0) < 1.0);
+}
+
+TEST_CASE("search additions: edge refinement, speckle persistence, bright-run skipping", "[segment]") {
+  // A 1-D scene along +x (0.5 mm voxels): organ 100, an edge ramping linearly to 0 between x = 20 and 22 mm (half
+  // level 50 at x = 21), optionally a single dark voxel at x = 10 (speckle) or a bright slab of 160 on [8, 10] mm.
+  auto scene = [](bool speckle, bool slab) {
+    Grid g;
+    g.size = {60, 7, 7};
+    g.spacing_mm = {0.5, 0.5, 0.5};
+    Volume v(g, 100.0f);
+    for (std::int64_t k = 0; k < 7; ++k)
+      for (std::int64_t j = 0; j < 7; ++j)
+        for (std::int64_t i = 0; i < 60; ++i) {
+          const double x = 0.5 * static_cast<double>(i);
+          double val = std::clamp(100.0 - 50.0 * (x - 20.0), 0.0, 100.0);
+          if (speckle && i == 20) val = 0.0;
+          if (slab && x >= 8.0 && x <= 10.0) val = 160.0;
+          v.at(i, j, k) = static_cast<float>(val);
+        }
+    return v;
+  };
+  const Vec3 origin{3.0, 1.5, 1.5}, dir{1, 0, 0};
+  FeatureOptions fo;
+  fo.window = false;
+  fo.percentile = true;
+  auto hit_x = [&](const Volume& v, const CorrespondenceOptions& co) {
+    const FeatureModel m = fit_feature_model(v, {origin}, 1.0, fo);
+    const RayHit h = search_along_normal(m, v, origin, dir, 30.0, co);
+    REQUIRE(h.outcome == RayOutcome::Feature);
+    return h.target_lps[0];
+  };
+  const CorrespondenceOptions thesis{.step_mm = 0.25, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0};
+  CorrespondenceOptions refine = thesis;
+  refine.edge_refine_voxels = 6.0;  // 3 mm: the whole ramp
+  CHECK(hit_x(scene(false, false), thesis) == Approx(20.0).margin(0.01));  // leaves the window at the ramp's start
+  CHECK(hit_x(scene(false, false), refine) == Approx(21.0).margin(0.02));  // half-way down the ramp
+
+  CorrespondenceOptions persist = refine;
+  persist.persist_voxels = 3.0;
+  CHECK(hit_x(scene(true, false), thesis) < 10.0);                          // stops at the speckle
+  CHECK(hit_x(scene(true, false), persist) == Approx(21.0).margin(0.02));   // passes it
+
+  CorrespondenceOptions skip = refine;
+  skip.skip_bright_mm = 12.0;
+  skip.resume_mm = 2.0;
+  CHECK(hit_x(scene(false, true), thesis) < 8.0);                           // stops at the bright slab
+  CHECK(hit_x(scene(false, true), skip) == Approx(21.0).margin(0.02));      // passes it
+  skip.skip_bright_mm = 1.0;                                                // slab longer than allowed: stops
+  CHECK(hit_x(scene(false, true), skip) < 8.5);
 }

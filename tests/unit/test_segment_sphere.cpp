@@ -8,6 +8,7 @@
 #include <numbers>
 #include <random>
 #include <set>
+#include <string>
 
 #include "pipeline/errors.h"
 #include "stages/segment/laplacian.h"
@@ -395,6 +396,215 @@ TEST_CASE("laplacian solve: reusing the symbolic analysis matches fresh solvers"
   CHECK(max_dist(X3, full.solve(delta, C3)) <= 1e-9);
 }
 
+// ------------------------------------------------------------------------------------------ solver methods
+
+namespace {
+
+//! One deformation step's pair of systems on a smoothly perturbed, off-origin sphere of radius ~30 mm: `previous` and
+//! `current` constraint sets with targets 1-2 mm out along the normal; current flips 10 % of the constrained/free
+//! flags and moves the targets by up to ~0.6 mm. Patterns: "r30", "r70", "r95" (random fractions) and "cap" (no
+//! constraint where z > 0.6, a contiguous 20 % cap, 70 % elsewhere).
+struct SolverCase {
+  std::vector<Vec3> positions, delta;
+  std::vector<Constraint> previous, current;
+};
+
+std::vector<Constraint> pattern_constraints(const QuadSphere& s, const std::vector<Vec3>& V, const std::string& kind,
+                                            unsigned flip_seed, double shift) {
+  const double fraction = kind == "r30" ? 0.3 : kind == "r95" ? 0.95 : 0.7;
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u01(0, 1);
+  std::vector<char> on(V.size());
+  for (auto& c : on) c = u01(rng) < fraction;
+  if (flip_seed != 0) {
+    std::mt19937 flip(flip_seed);
+    for (auto& c : on) c = u01(flip) < 0.1 ? !c : c;
+  }
+  std::mt19937 noise(flip_seed + 11);
+  std::vector<Constraint> C;
+  for (std::size_t i = 0; i < V.size(); ++i) {
+    const Vec3& u = s.unit_positions[i];
+    if (!on[i] || (kind == "cap" && u[2] > 0.6)) continue;
+    C.push_back({static_cast<std::int32_t>(i), V[i] + (1.0 + 0.5 * std::sin(3 * u[0] + shift) + 0.5 * u01(noise)) * u});
+  }
+  return C;
+}
+
+SolverCase solver_case(const QuadSphere& s, const std::string& kind) {
+  SolverCase c;
+  for (const Vec3& u : s.unit_positions) c.positions.push_back(Vec3{-40, 120, 900} + (30 + 3 * u[0] * u[1]) * u);
+  c.delta = laplacian_coordinates(s.neighbours, c.positions);
+  c.previous = pattern_constraints(s, c.positions, kind, 0, 0.0);
+  c.current = pattern_constraints(s, c.positions, kind, 7, 0.2);
+  return c;
+}
+
+//! Max over the x, y, z columns of the 2-norm error (what cg_tolerance_mm is about), mm.
+double column_error(const std::vector<Vec3>& X, const std::vector<Vec3>& ref) {
+  double worst = 0;
+  for (int k = 0; k < 3; ++k) {
+    double e2 = 0;
+    for (std::size_t i = 0; i < X.size(); ++i) e2 += (X[i][k] - ref[i][k]) * (X[i][k] - ref[i][k]);
+    worst = std::max(worst, std::sqrt(e2));
+  }
+  return worst;
+}
+
+}  // namespace
+
+TEST_CASE("laplacian solve: every method agrees with the direct solve within its tolerance", "[segment]") {
+  for (int side : {6, 12, 24}) {
+    const QuadSphere s = make_quad_sphere(side);
+    for (std::string kind : {"r30", "r70", "r95", "cap"}) {
+      for (double w : {0.5, 1.0, 10.0}) {
+        CAPTURE(side, kind, w);
+        const SolverCase c = solver_case(s, kind);
+        LaplacianSolver direct(s.neighbours, {.constraint_weight = w, .method = LaplacianMethod::direct_ldlt});
+        const auto previous = direct.solve(c.delta, c.previous);
+        const auto reference = direct.solve(c.delta, c.current);
+        CHECK(direct.last_report().method == LaplacianMethod::direct_ldlt);
+
+        LaplacianSolver cholmod(s.neighbours, {.constraint_weight = w, .method = LaplacianMethod::direct_cholmod});
+        // Both direct: equal up to rounding, ~eps * cond(A) * |x| (the cap with w = 0.5 at side 24: 1.1e-9 mm).
+        CHECK(max_dist(cholmod.solve(c.delta, c.current), reference) <= 1e-8);
+        CHECK(cholmod.last_report().method == LaplacianMethod::direct_cholmod);
+
+        for (double tol : {1e-4, 1e-7}) {
+          CAPTURE(tol);
+          LaplacianSolver cg(s.neighbours, {.constraint_weight = w, .cg_tolerance_mm = tol});
+          for (const auto* guess : {&previous, &c.positions}) {
+            const auto X = cg.solve(c.delta, c.current, guess);
+            const LaplacianSolveReport& r = cg.last_report();
+            CHECK(r.method == LaplacianMethod::cg_warm);
+            CHECK(r.warm_started);
+            CHECK_FALSE(r.fell_back);
+            CHECK(r.cg_error_estimate_mm <= tol);
+            CHECK(column_error(X, reference) <= r.cg_error_estimate_mm);
+            CHECK(max_dist(X, reference) <= std::sqrt(3.0) * tol);
+            // The coarse space switches on where some vertex is >= 6 hops from every constraint: the cap (radius
+            // ~53 degrees, 7 cells at side 12), never the random patterns.
+            CHECK(r.deflated == (kind == "cap" && side >= 12));
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("laplacian solve: cg_warm without a guess is the direct solve; results depend on the arguments only",
+          "[segment]") {
+  const QuadSphere s = make_quad_sphere(24);
+  for (std::string kind : {"r70", "cap"}) {
+    CAPTURE(kind);
+    const SolverCase c = solver_case(s, kind);
+    LaplacianSolver direct(s.neighbours, {.method = LaplacianMethod::direct_ldlt});
+    LaplacianSolver cg(s.neighbours);  // the default: cg_warm
+    const auto reference = direct.solve(c.delta, c.current);
+    const auto no_guess = cg.solve(c.delta, c.current);
+    CHECK(cg.last_report().method == LaplacianMethod::direct_ldlt);
+    CHECK_FALSE(cg.last_report().warm_started);
+    CHECK(max_dist(no_guess, reference) == 0.0);
+    // Bit-identical for equal arguments, whatever came before and in a fresh solver.
+    const auto X1 = cg.solve(c.delta, c.current, &c.positions);
+    cg.solve(c.delta, c.previous, &reference);
+    const auto X2 = cg.solve(c.delta, c.current, &c.positions);
+    const auto X3 = LaplacianSolver(s.neighbours).solve(c.delta, c.current, &c.positions);
+    CHECK(max_dist(X1, X2) == 0.0);
+    CHECK(max_dist(X1, X3) == 0.0);
+    CHECK(max_dist(X1, reference) > 0.0);  // it really ran CG
+  }
+}
+
+TEST_CASE("laplacian solve: a warm start at the exact solution returns it at once", "[segment]") {
+  for (int side : {8, 24}) {
+    const QuadSphere s = make_quad_sphere(side);
+    for (std::string kind : {"r30", "cap"}) {
+      CAPTURE(side, kind);
+      const SolverCase c = solver_case(s, kind);
+      const auto exact =
+          LaplacianSolver(s.neighbours, {.method = LaplacianMethod::direct_ldlt}).solve(c.delta, c.current);
+      LaplacianSolver cg(s.neighbours, {.cg_tolerance_mm = 1e-6});
+      const auto X = cg.solve(c.delta, c.current, &exact);
+      CHECK(cg.last_report().method == LaplacianMethod::cg_warm);
+      CHECK(cg.last_report().cg_iterations <= 1);
+      CHECK(max_dist(X, exact) <= 1e-9);
+    }
+  }
+}
+
+TEST_CASE("laplacian solve: CG that does not converge falls back to the direct solve", "[segment]") {
+  const QuadSphere s = make_quad_sphere(16);
+  for (std::string kind : {"r70", "cap"}) {
+    CAPTURE(kind);
+    const SolverCase c = solver_case(s, kind);
+    const auto reference =
+        LaplacianSolver(s.neighbours, {.method = LaplacianMethod::direct_ldlt}).solve(c.delta, c.current);
+    for (int cap : {0, 1, 3}) {
+      CAPTURE(cap);
+      LaplacianSolver cg(s.neighbours, {.cg_max_iterations = cap});
+      const auto X = cg.solve(c.delta, c.current, &c.positions);
+      const LaplacianSolveReport& r = cg.last_report();
+      CHECK(r.fell_back);
+      CHECK(r.warm_started);
+      CHECK(r.method == LaplacianMethod::direct_ldlt);
+      CHECK(r.cg_iterations == cap);
+      CHECK(max_dist(X, reference) == 0.0);  // the same analysis and factorisation as direct_ldlt
+    }
+    // compute_each_solve applies to the fallback too.
+    LaplacianSolver each(s.neighbours, {.factorisation = Factorisation::compute_each_solve, .cg_max_iterations = 0});
+    CHECK(max_dist(each.solve(c.delta, c.current, &c.positions), reference) <= 1e-9);
+  }
+}
+
+TEST_CASE("laplacian solve: bad warm starts and options are InvalidInput; singular stays SolverError", "[segment]") {
+  const QuadSphere s = make_quad_sphere(8);
+  const SolverCase c = solver_case(s, "r70");
+  const auto n = c.positions.size();
+  for (LaplacianMethod m : {LaplacianMethod::cg_warm, LaplacianMethod::direct_ldlt, LaplacianMethod::direct_cholmod}) {
+    CAPTURE(static_cast<int>(m));
+    LaplacianSolver solver(s.neighbours, {.method = m});
+    const std::vector<Vec3> short_guess(n - 1), long_guess(n + 1);
+    std::vector<Vec3> nan_guess = c.positions;
+    nan_guess[5][1] = NAN;
+    CHECK_THROWS_AS(solver.solve(c.delta, c.current, &short_guess), InvalidInput);
+    CHECK_THROWS_AS(solver.solve(c.delta, c.current, &long_guess), InvalidInput);
+    CHECK_THROWS_AS(solver.solve(c.delta, c.current, &nan_guess), InvalidInput);
+    CHECK_THROWS_AS(solver.solve(c.delta, {}, &c.positions), SolverError);
+    CHECK_NOTHROW(solver.solve(c.delta, c.current, &c.positions));
+  }
+  CHECK_THROWS_AS(LaplacianSolver(s.neighbours, {.cg_tolerance_mm = 0.0}), InvalidInput);
+  CHECK_THROWS_AS(LaplacianSolver(s.neighbours, {.cg_tolerance_mm = NAN}), InvalidInput);
+  CHECK_THROWS_AS(LaplacianSolver(s.neighbours, {.cg_max_iterations = -1}), InvalidInput);
+  CHECK_THROWS_AS(LaplacianSolver(s.neighbours, {.cg_deflation_hops = -1}), InvalidInput);
+  CHECK_THROWS_AS(LaplacianSolver(s.neighbours, {.method = static_cast<LaplacianMethod>(7)}), InvalidInput);
+}
+
+TEST_CASE("laplacian solve: CG with and without deflation on a disconnected mesh", "[segment]") {
+  // Two spheres in one solver (two components, the second's targets 80 mm from the guess): the coarse space always
+  // (cg_deflation_hops = 0), where needed (6: the cap is 7 hops deep at side 12) and never.
+  const QuadSphere s = make_quad_sphere(12);
+  const SolverCase c = solver_case(s, "cap");
+  std::vector<std::vector<std::int32_t>> two;
+  const auto n = static_cast<std::int32_t>(s.neighbours.size());
+  for (int copy = 0; copy < 2; ++copy)
+    for (const auto& nb : s.neighbours)
+      two.push_back({nb[0] + copy * n, nb[1] + copy * n, nb[2] + copy * n, nb[3] + copy * n});
+  std::vector<Vec3> delta = c.delta, guess = c.positions;
+  delta.insert(delta.end(), c.delta.begin(), c.delta.end());
+  guess.insert(guess.end(), c.positions.begin(), c.positions.end());
+  std::vector<Constraint> C = c.current;
+  for (const Constraint& k : c.previous) C.push_back({k.vertex + n, k.target_lps_mm + Vec3{0, 0, 80}});
+  const auto reference = LaplacianSolver(two, {.method = LaplacianMethod::direct_ldlt}).solve(delta, C);
+  for (int hops : {0, 6, 1 << 20}) {
+    CAPTURE(hops);
+    LaplacianSolver cg(two, {.cg_deflation_hops = hops});
+    const auto X = cg.solve(delta, C, &guess);
+    CHECK(cg.last_report().deflated == (hops <= 6));
+    CHECK_FALSE(cg.last_report().fell_back);
+    CHECK(column_error(X, reference) <= 1e-4);
+  }
+}
+
 // ---------------------------------------------------------------------------------------------- measurements [.bench]
 
 TEST_CASE("segment: edge-length ratio and Laplacian solve timings", "[segment_bench][.bench]") {
@@ -417,13 +627,30 @@ TEST_CASE("segment: edge-length ratio and Laplacian solve timings", "[segment_be
     }
     for (Factorisation f : {Factorisation::analyse_once, Factorisation::compute_each_solve}) {
       const auto t0 = Clock::now();
-      LaplacianSolver solver(s.neighbours, {.factorisation = f});
+      LaplacianSolver solver(s.neighbours, {.factorisation = f, .method = LaplacianMethod::direct_ldlt});
       const auto t1 = Clock::now();
       for (const auto& C : sets) solver.solve(delta, C);
       const auto t2 = Clock::now();
       std::cout << "side " << side << " (" << n << " vertices, 30 % constrained) "
                 << (f == Factorisation::analyse_once ? "analyse once + refactor" : "compute() every solve  ")
                 << ": construct " << ms(t1 - t0) << " ms, solve " << ms(t2 - t1) / repeats << " ms/solve\n";
+    }
+    for (LaplacianMethod m : {LaplacianMethod::direct_cholmod, LaplacianMethod::cg_warm}) {
+      const auto t0 = Clock::now();
+      LaplacianSolver solver(s.neighbours, {.method = m});
+      const auto t1 = Clock::now();
+      std::vector<Vec3> X = V0;  // warm start: the previous solution, as in the deformation loop
+      int iterations = 0;
+      for (const auto& C : sets) {
+        X = solver.solve(delta, C, &X);
+        iterations += solver.last_report().cg_iterations;
+      }
+      const auto t2 = Clock::now();
+      std::cout << "side " << side << " (" << n << " vertices, 30 % constrained) "
+                << (m == LaplacianMethod::cg_warm ? "cg_warm (previous solution)" : "CHOLMOD supernodal refactor")
+                << ": construct " << ms(t1 - t0) << " ms, solve " << ms(t2 - t1) / repeats << " ms/solve";
+      if (m == LaplacianMethod::cg_warm) std::cout << ", " << iterations / repeats << " CG iterations/solve";
+      std::cout << "\n";
     }
   }
 }

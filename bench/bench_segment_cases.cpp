@@ -1,0 +1,98 @@
+// Segmentation accuracy and time on the real cases of ../shared/data (a benchmark, not a test: it prints, it does not
+// assert). For every case with a liver: `psmesh segment image --seeds liver_seeds.mrk.json` with the default
+// configuration of the modality (no per-case tuning), then Dice, ASSD and the other SLIVER07 metrics against the
+// case's liver mask, the deformation's iterations and times, and the whole command's wall time.
+//
+//   build/bench/bench_segment_cases [DATA_DIR] [--organ liver] [--set group.key=value ...] [--json FILE]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include "stages/evaluate/metrics.h"
+#include "stages/ingest/read_exam.h"
+
+namespace fs = std::filesystem;
+using namespace psm;
+
+namespace {
+
+std::string quote(const std::string& s) { return "'" + s + "'"; }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  fs::path data = PSMESH_DATA_DIR;
+  std::string organ = "liver", json_out;
+  std::vector<std::string> sets;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--organ" && i + 1 < argc) organ = argv[++i];
+    else if (a == "--set" && i + 1 < argc) sets.push_back(argv[++i]);
+    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
+    else data = a;
+  }
+  if (!fs::exists(data / "README.md")) {
+    std::cerr << "bench_segment_cases: no evaluation data at " << data << "\n";
+    return 2;
+  }
+  std::vector<fs::path> cases;
+  for (const auto& e : fs::directory_iterator(data))
+    if (fs::exists(e.path() / "image.nii.gz") && fs::exists(e.path() / (organ + ".nii.gz")) &&
+        fs::exists(e.path() / (organ + "_seeds.mrk.json")))
+      cases.push_back(e.path());
+  std::sort(cases.begin(), cases.end());
+  const fs::path work = fs::temp_directory_path() / ("psmesh_bench_segment_" + std::to_string(::getpid()));
+  fs::create_directories(work);
+  nlohmann::json all = nlohmann::json::array();
+  std::cout << std::left << std::setw(22) << "case" << std::right << std::setw(8) << "dice" << std::setw(10)
+            << "ASSD mm" << std::setw(10) << "RMSSD" << std::setw(10) << "MaxSD" << std::setw(9) << "RVD %"
+            << std::setw(7) << "iters" << std::setw(10) << "deform s" << std::setw(9) << "total s" << "  features\n";
+  for (const fs::path& c : cases) {
+    const fs::path out = work / c.filename();
+    std::string cmd = std::string(PSMESH_CLI_PATH) + " segment " + quote((c / "image.nii.gz").string()) + " --seeds " +
+                      quote((c / (organ + "_seeds.mrk.json")).string()) + " -o " + quote(out.string()) +
+                      " --progress none --set output.write_work_volume=false";
+    for (const auto& s : sets) cmd += " --set " + quote(s);
+    const auto t0 = std::chrono::steady_clock::now();
+    const int rc = std::system((cmd + " 2>" + quote((work / "stderr.txt").string())).c_str());
+    const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (rc != 0) {
+      std::ifstream err(work / "stderr.txt");
+      std::cout << std::left << std::setw(22) << c.filename().string() << " failed (" << rc << "): " << err.rdbuf()
+                << "\n";
+      continue;
+    }
+    const SegmentationMetrics m = compare_masks(read_mask(out / (organ + "_mask.nii.gz")), read_mask(c / (organ + ".nii.gz")));
+    nlohmann::json report;
+    std::ifstream(out / "report.json") >> report;
+    nlohmann::json seg;
+    for (const auto& s : report.at("stages"))
+      if (s.at("name") == "segment") seg = s;
+    const auto& mt = seg.at("metrics");
+    const double deform_s = mt.at("deform_wall_s").get<double>();
+    const int iters = mt.at("iterations").get<int>();
+    const std::string features = mt.at("organs").at(0).at("features").get<std::string>();
+    std::cout << std::left << std::setw(22) << c.filename().string() << std::right << std::fixed << std::setprecision(3)
+              << std::setw(8) << m.dice << std::setprecision(2) << std::setw(10) << m.assd_mm << std::setw(10)
+              << m.rmssd_mm << std::setw(10) << m.max_sd_mm << std::setprecision(1) << std::setw(9) << m.rvd_percent
+              << std::setw(7) << iters << std::setprecision(2) << std::setw(10) << deform_s << std::setw(9) << total_s
+              << "  " << features << "\n";
+    all.push_back({{"case", c.filename().string()}, {"dice", m.dice}, {"assd_mm", m.assd_mm}, {"rmssd_mm", m.rmssd_mm},
+                   {"max_sd_mm", m.max_sd_mm}, {"rvd_percent", m.rvd_percent}, {"voe_percent", m.voe_percent},
+                   {"iterations", iters}, {"converged", mt.at("converged")}, {"deform_wall_s", deform_s},
+                   {"segment_command_wall_s", total_s}, {"features", features}, {"time_s", mt.at("time_s")}});
+  }
+  fs::remove_all(work);
+  if (!json_out.empty()) std::ofstream(json_out) << all.dump(1) << "\n";
+  return 0;
+}

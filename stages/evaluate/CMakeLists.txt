@@ -1,0 +1,2 @@
+# Evaluation against reference masks: SLIVER07 overlap and surface-distance metrics.
+target_sources(psmesh_lib PRIVATE metrics.cpp)

@@ -1,0 +1,119 @@
+#pragma once
+// Options of the segment stage's deformation (METHOD.md §1, §3): one struct per concern, gathered in DeformOptions.
+// Light header (no Eigen, no JSON): pipeline/config.h includes it.
+#include <vector>
+
+#include "pipeline/params.h"
+#include "stages/segment/displacement.h"
+#include "stages/segment/laplacian.h"
+#include "stages/segment/segment_options.h"
+#include "stages/segment/self_intersection.h"
+
+namespace psm {
+
+//! Initial spheres (METHOD.md §1).
+struct SphereOptions {
+  int side = 32;  //!< cells per cube face: V = 6 side^2 vertices per sphere (32: 6144)
+  //! Initial radius; 0 = automatic: the largest radius in [radius_min_mm, radius_max_mm] whose shell stays in the
+  //! seed's homogeneous region (see initial_radius_mm), then shrunk so that no two spheres overlap.
+  double radius_mm = 0.0;
+  double radius_min_mm = 2.0;
+  double radius_max_mm = 15.0;
+  //! Automatic radius: a shell is homogeneous while at least this fraction of its samples lie within
+  //! homogeneity_sigmas robust standard deviations (1.4826 MAD) of the seed neighbourhood's median.
+  double homogeneity_fraction = 0.8;
+  double homogeneity_sigmas = 4.0;
+
+  std::vector<Param> params() {
+    return {integer("side", side, 2, 256, "", "quad-sphere cells per cube face (6 side^2 vertices)"),
+            real("radius_mm", radius_mm, 0.0, 500.0, "mm", "initial sphere radius; 0 = automatic"),
+            real("radius_min_mm", radius_min_mm, 0.1, 500.0, "mm", "smallest automatic radius"),
+            real("radius_max_mm", radius_max_mm, 0.1, 500.0, "mm", "largest automatic radius"),
+            real("homogeneity_fraction", homogeneity_fraction, 0.0, 1.0, "",
+                 "automatic radius: share of shell samples near the seed's median"),
+            real("homogeneity_sigmas", homogeneity_sigmas, 0.1, 100.0, "",
+                 "automatic radius: robust standard deviations counted as near")};
+  }
+};
+
+//! The iteration (METHOD.md §3 steps 5-7 and convergence).
+struct IterationOptions {
+  double alpha = 0.5;      //!< eq. 3.5 time step, (0, 1]
+  int max_iterations = 150;
+  //! Converged when the 99th percentile of the vertex displacements (mm) of an iteration stays below this for
+  //! convergence_window consecutive iterations; 0 = 0.05 of the smallest voxel spacing.
+  double convergence_mm = 0.0;
+  int convergence_window = 3;
+  //! A vertex whose own position is already a feature point searches backwards along -normal, up to this many
+  //! voxels, for the last non-feature point and takes it as its target (pulls overshoots back); 0 = off (thesis).
+  double retreat_voxels = 1.5;
+  //! psmesh addition: a target farther than max(max_step_voxels * voxel, max_step_rel * the mesh's mean radius) from
+  //! its vertex is pulled in to that distance along the same direction. Small spheres then grow in steps they can
+  //! take without folding (the thesis lets a 2 mm sphere aim 60 mm away at once, which fails most self-intersection
+  //! tests of iteration 0). 0 and 0 = off.
+  double max_step_voxels = 2.0;
+  double max_step_rel = 0.1;
+  //! psmesh addition: a vertex whose ray finds no feature within the search length lies at least that deep inside
+  //! the organ, so it aims that far (capped by the step limit) along its normal instead of becoming solitary. Without
+  //! it, vertices deeper than the shrinking search length stop moving and the mesh stalls short of the boundary.
+  //! false = the thesis (solitary vertices follow their Laplacian coordinates).
+  bool inflate_solitary = true;
+  double intermesh_tau = 0.0;  //!< inter-mesh crossing threshold in [-1, 0]
+  int threads = 0;             //!< 0 = all cores; results do not depend on it
+
+  std::vector<Param> params() {
+    return {real("alpha", alpha, 1e-3, 1.0, "", "time step: v <- (1 - alpha) v + alpha v'"),
+            integer("max_iterations", max_iterations, 1, 100000, "", "iterations at most"),
+            real("convergence_mm", convergence_mm, 0.0, 100.0, "mm",
+                 "99th-percentile displacement below which an iteration counts as still; 0 = 0.05 voxel"),
+            integer("convergence_window", convergence_window, 1, 1000, "", "still iterations in a row to stop"),
+            real("retreat_voxels", retreat_voxels, 0.0, 100.0, "voxels",
+                 "vertices inside a feature search backwards this far for the boundary; 0 = off"),
+            real("max_step_voxels", max_step_voxels, 0.0, 1000.0, "voxels",
+                 "targets are pulled in to at most this far (or max_step_rel of the mesh radius, the larger)"),
+            real("max_step_rel", max_step_rel, 0.0, 100.0, "", "largest target distance relative to the mesh radius"),
+            flag("inflate_solitary", inflate_solitary,
+                 "vertices with no feature within the search length aim outward by the step limit"),
+            real("intermesh_tau", intermesh_tau, -1.0, 0.0, "", "inter-mesh crossing threshold (direction cosine)"),
+            integer("threads", threads, 0, 1024, "", "worker threads; 0 = all cores")};
+  }
+};
+
+//! Everything deform() needs besides the volume and the seeds. Defaults: the thesis (tau 0.4, alpha 0.5) with the
+//! psmesh decisions documented on each field.
+struct DeformOptions {
+  SphereOptions sphere;
+  FeatureOptions features;
+  CorrespondenceOptions search;
+  SearchScheduleOptions schedule;
+  FlipOptions flip;
+  SelfIntersectionOptions self_intersection{.marking = IntersectionMarking::BallOwner};
+  LaplacianOptions laplacian;
+  IterationOptions iteration;
+};
+
+//! Which feature predicates the segment stage uses. Auto picks the modality's documented default (one for CT, one for
+//! MR: see feature_options_for in segment_stage.h); Thesis is the min/max window alone and also turns off the two
+//! search additions (search.skip_bright_mm = 0, search.persist_voxels = 0, search.edge_refine_voxels = 0,
+//! iteration.inflate_solitary = false); Custom uses segment.features.*
+//! exactly as configured.
+enum class FeatureProfile { Auto, Thesis, Custom };
+
+//! The segment stage's configuration.
+struct SegmentOptions {
+  FeatureProfile profile = FeatureProfile::Auto;
+  //! The organ mask fills gaps up to this many work-volume voxels wide between two meshes of the organ (organ_mask.h).
+  double seam_gap_voxels = 3.0;
+  DeformOptions deform;
+
+  std::vector<Param> params() {
+    return {choice("features_profile", profile,
+                   {{FeatureProfile::Auto, "auto"}, {FeatureProfile::Thesis, "thesis"}, {FeatureProfile::Custom, "custom"}},
+                   "feature predicates: auto = the modality's default, thesis = min/max window with no "
+                   "bright-run skipping and solitary vertices left to the Laplacian, custom = segment.features.* as set"),
+            real("seam_gap_voxels", seam_gap_voxels, 0.0, 20.0, "voxels",
+                 "organ mask: fill gaps up to this wide between the organ's meshes; 0 = plain union")};
+  }
+};
+
+}  // namespace psm

@@ -1,0 +1,667 @@
+// Exact triangle-pair intersection search and the revert loop; see intersection_guard.h.
+// Grid: every non-degenerate triangle's box (floats rounded outward) is entered in each cell it covers; an entry
+// carries a 3-bit mask of the axes along which the box starts in that cell, and a pair is tested in a cell only when
+// the masks together cover all three axes, i.e. in the cell holding the low corner of the boxes' intersection: each
+// overlapping pair exactly once. Buckets are the linear cell index modulo a power of two (collisions are told apart by
+// the packed cell key). Every worker builds the grid for its own interleaved slabs of buckets and tests their pairs;
+// the pairs of all work items are sorted at the end, so the output does not depend on the thread count.
+#include "stages/segment/intersection_guard.h"
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Intersections_3/Segment_3_Triangle_3.h>
+#include <CGAL/Intersections_3/Triangle_3_Triangle_3.h>
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cmath>
+#include <string>
+
+#include "pipeline/errors.h"
+#include "pipeline/parallel.h"
+
+namespace psm {
+namespace {
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Point = K::Point_3;
+using Tri3 = std::array<std::int32_t, 3>;
+
+constexpr double kMaxCellsPerAxis = 1 << 20;  // keeps the packed 3 x 21-bit cell key exact
+constexpr double kMaxCellsPerTriangle = 512;  // larger boxes are tested against every box instead
+constexpr std::size_t kVerticesPerItem = 4096, kTrisPerItem = 8192;
+constexpr std::size_t kChunk = 1024;  // buckets per slab of a grid part
+constexpr int kMaxFan = 32;           // larger stars are not certified (their pairs get exact tests one by one)
+constexpr std::uint8_t kDegenerate = 1, kOversized = 2, kActive = 4;  // Tri::flags
+constexpr std::uint8_t kStarWanted = 2;  // in Scratch::certified, besides 0 = not certified and 1 = certified
+constexpr std::int32_t kActiveBit = 8, kUncertifiedBit = 16;  // Entry::bits, above the 3-bit mask
+
+Point P3(const Vec3& p) { return Point(p[0], p[1], p[2]); }
+
+// ------------------------------------------------------------------ exact predicates
+
+//! a and b lie strictly on the same side of the plane through p, q, r.
+bool same_strict_side(const Point& p, const Point& q, const Point& r, const Point& a, const Point& b) {
+  const CGAL::Orientation oa = CGAL::orientation(p, q, r, a);
+  return oa != CGAL::COPLANAR && CGAL::orientation(p, q, r, b) == oa;
+}
+
+//! The closed segment s0 s1 meets the closed triangle t0 t1 t2 (both non-degenerate).
+bool segment_meets_triangle(const Point& s0, const Point& s1, const Point& t0, const Point& t1, const Point& t2) {
+  if (same_strict_side(t0, t1, t2, s0, s1)) return false;
+  return CGAL::do_intersect(K::Segment_3(s0, s1), K::Triangle_3(t0, t1, t2));
+}
+
+//! The closed triangles meet (both non-degenerate). The plane-side rejections settle most close pairs cheaply.
+bool triangles_meet(const Point& a0, const Point& a1, const Point& a2, const Point& b0, const Point& b1,
+                    const Point& b2) {
+  const CGAL::Orientation o = CGAL::orientation(a0, a1, a2, b0);
+  if (o != CGAL::COPLANAR && CGAL::orientation(a0, a1, a2, b1) == o && CGAL::orientation(a0, a1, a2, b2) == o)
+    return false;
+  const CGAL::Orientation p = CGAL::orientation(b0, b1, b2, a0);
+  if (p != CGAL::COPLANAR && CGAL::orientation(b0, b1, b2, a1) == p && CGAL::orientation(b0, b1, b2, a2) == p)
+    return false;
+  return CGAL::do_intersect(K::Triangle_3(a0, a1, a2), K::Triangle_3(b0, b1, b2));
+}
+
+//! CGAL 5.5 PMP::internal::do_faces_intersect on two distinct non-degenerate triangles of one mesh.
+bool faces_of_one_mesh_meet(std::span<const Vec3> X, const Tri3& a, const Tri3& b) {
+  int shared = 0, ia = -1, ib = -1;  // ia/ib: the first shared vertex (one shared) or the unshared ones (two)
+  bool a_used[3] = {false, false, false}, b_used[3] = {false, false, false};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (a[i] == b[j]) {
+        if (shared++ == 0) ia = i, ib = j;
+        a_used[i] = b_used[j] = true;
+      }
+  if (shared == 3) return true;  // the same triangle twice (not a manifold)
+  if (shared == 2) {
+    // Shared edge: they overlap only when coplanar with the opposite vertices on the same side (a fold-over).
+    for (int i = 0; i < 3; ++i) ia = a_used[i] ? ia : i;
+    for (int j = 0; j < 3; ++j) ib = b_used[j] ? ib : j;
+    const Point u = P3(X[a[(ia + 1) % 3]]), w = P3(X[a[(ia + 2) % 3]]), ra = P3(X[a[ia]]), rb = P3(X[b[ib]]);
+    return CGAL::orientation(u, w, ra, rb) == CGAL::COPLANAR &&
+           CGAL::coplanar_orientation(u, w, ra, rb) == CGAL::POSITIVE;
+  }
+  const Point a0 = P3(X[a[0]]), a1 = P3(X[a[1]]), a2 = P3(X[a[2]]);
+  const Point b0 = P3(X[b[0]]), b1 = P3(X[b[1]]), b2 = P3(X[b[2]]);
+  if (shared == 1)  // each edge opposite the shared vertex against the other triangle
+    return segment_meets_triangle(P3(X[b[(ib + 1) % 3]]), P3(X[b[(ib + 2) % 3]]), a0, a1, a2) ||
+           segment_meets_triangle(P3(X[a[(ia + 1) % 3]]), P3(X[a[(ia + 2) % 3]]), b0, b1, b2);
+  return triangles_meet(a0, a1, a2, b0, b1, b2);
+}
+
+//! The star certificate of vertex v (header comment): with fan triangles (v, from_i, to_i), the link edges from_i ->
+//! to_i form one cycle, and in the projection dropping the dominant axis of the fan normal every (v, from_i, to_i)
+//! has the same strict orientation and the link crosses the line through v along the first kept axis exactly twice
+//! (winding number 1, as every step turns by less than pi).
+bool star_certified(std::span<const Vec3> X, std::span<const Tri3> tris, const std::int32_t* fan, std::int32_t k,
+                    std::int32_t v) {
+  if (k < 3 || k > kMaxFan) return false;
+  std::array<std::int32_t, kMaxFan> from, to;  // only [0, k) is used (zero-filling them showed in profiles)
+  Vec3 n{0, 0, 0};
+  const Vec3& pv = X[v];
+  for (std::int32_t i = 0; i < k; ++i) {
+    const Tri3& t = tris[fan[i]];
+    const int c = t[0] == v ? 0 : t[1] == v ? 1 : 2;
+    from[i] = t[(c + 1) % 3];
+    to[i] = t[(c + 2) % 3];
+    n = n + cross(X[from[i]] - pv, X[to[i]] - pv);
+  }
+  for (std::int32_t e = 0, step = 1; step <= k; ++step) {  // follow the link: one successor each, back after k steps
+    std::int32_t next = -1;
+    for (std::int32_t j = 0; j < k; ++j)
+      if (from[j] == to[e]) {
+        if (next >= 0) return false;
+        next = j;
+      }
+    if (next < 0 || (next == 0) != (step == k)) return false;
+    e = next;
+  }
+  const Vec3 an{std::abs(n[0]), std::abs(n[1]), std::abs(n[2])};
+  const int axis = an[0] >= an[1] && an[0] >= an[2] ? 0 : an[1] >= an[2] ? 1 : 2;
+  const int x = (axis + 1) % 3, y = (axis + 2) % 3;
+  const K::Point_2 q(pv[x], pv[y]);
+  CGAL::Orientation sign = CGAL::COLLINEAR;
+  int crossings = 0;
+  for (std::int32_t i = 0; i < k; ++i) {
+    const Vec3 &f = X[from[i]], &t = X[to[i]];
+    const CGAL::Orientation o = CGAL::orientation(q, K::Point_2(f[x], f[y]), K::Point_2(t[x], t[y]));
+    if (o == CGAL::COLLINEAR || (sign != CGAL::COLLINEAR && o != sign)) return false;
+    sign = o;
+    crossings += (f[y] < pv[y]) != (t[y] < pv[y]);
+  }
+  return crossings == 2;
+}
+
+//! Two triangles of one mesh share a vertex whose star is certified (so they do not intersect).
+bool share_certified(const Tri3& a, const Tri3& b, const std::uint8_t* certified) {
+  for (int i = 0; i < 3; ++i)
+    if ((a[i] == b[0] || a[i] == b[1] || a[i] == b[2]) && certified[a[i]] == 1) return true;
+  return false;
+}
+
+// ------------------------------------------------------------------ the scratch data
+
+struct Tri {
+  std::array<float, 3> lo{}, hi{};             //!< bounding box, rounded outward
+  std::array<std::int32_t, 3> clo{}, chi{};    //!< its cell range
+  Tri3 v{};                                    //!< vertex indices in its mesh
+  std::int32_t mesh = 0, index = 0;
+  std::uint8_t flags = 0;
+};
+
+//! One cell of one triangle, with what the pair loop needs.
+struct Entry {
+  std::uint64_t key = 0;            //!< packed cell
+  std::array<float, 3> lo{}, hi{};  //!< the triangle's box
+  Tri3 v{};                         //!< its vertices
+  std::uint32_t tri = 0;            //!< index into Scratch::tris
+  std::int32_t mesh = 0;
+  //! kUncertifiedBit (a vertex's star is not certified), kActiveBit, bit a < 3: the box starts in this cell along a
+  std::int32_t bits = 0;
+};
+
+//! The entries of one cell as arrays, so that the loop over partners vectorises.
+struct Cell {
+  std::vector<float> lx, ly, lz, hx, hy, hz;
+  std::vector<std::int32_t> v0, v1, v2, mesh, bits, need;  //!< need: exact test of the current pair needed
+  std::vector<std::uint32_t> tri;
+  void load(const Entry* e, std::size_t n) {
+    for (auto* a : {&lx, &ly, &lz, &hx, &hy, &hz}) a->resize(n);
+    for (auto* a : {&v0, &v1, &v2, &mesh, &bits, &need}) a->resize(n);
+    tri.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      lx[k] = e[k].lo[0], ly[k] = e[k].lo[1], lz[k] = e[k].lo[2], hx[k] = e[k].hi[0], hy[k] = e[k].hi[1];
+      hz[k] = e[k].hi[2], v0[k] = e[k].v[0], v1[k] = e[k].v[1], v2[k] = e[k].v[2], mesh[k] = e[k].mesh;
+      bits[k] = e[k].bits, tri[k] = e[k].tri;
+    }
+  }
+};
+
+//! One worker's share of the hash buckets and its entries (kept in the scratch between calls).
+struct GridPart {
+  std::vector<Entry> entries;                //!< grouped by bucket, by tri within a bucket
+  std::vector<std::uint32_t> begin, cursor;  //!< per bucket of the share (+1): offsets into entries
+  std::vector<std::uint8_t> wanted;          //!< per bucket of the share: holds an active triangle's cell
+  Cell cell;                                 //!< the cell being tested
+};
+
+struct WorkItem {
+  enum class Kind { Tris, Stars, Buckets, Oversized };
+  WorkItem(Kind k, std::size_t b, std::size_t e, std::size_t m = 0)
+      : kind(k), begin(b), end(e), mesh(static_cast<std::int32_t>(m)) {}
+  Kind kind;
+  //! triangle or vertex range of `mesh` (Tris, Stars), part `begin` of `end` (Buckets), the tri in begin (Oversized)
+  std::size_t begin, end;
+  std::int32_t mesh;
+  std::vector<TrianglePair> pairs;
+  std::int64_t candidates = 0;
+  double edge_sum = 0.0;          //!< Tris: first-edge lengths
+  Vec3 lo{0, 0, 0}, hi{0, 0, 0};  //!< Tris: box of the finite boxes
+  bool any = false;
+};
+
+//! A float below (down) or above (up) x by about 1e-6 |x|, more than the float rounding error (6e-8 |x|); beyond the
+//! float range: +-inf.
+float round_float(double x, bool up) {
+  const double nudge = 1e-6 * std::abs(x) + 1e-30;
+  return static_cast<float>(up ? x + nudge : x - nudge);
+}
+std::uint64_t pack(std::int64_t x, std::int64_t y, std::int64_t z) {
+  return (static_cast<std::uint64_t>(x) << 42) | (static_cast<std::uint64_t>(y) << 21) | static_cast<std::uint64_t>(z);
+}
+bool boxes_overlap(const Tri& a, const Tri& b) {
+  return !(a.hi[0] < b.lo[0] || b.hi[0] < a.lo[0] || a.hi[1] < b.lo[1] || b.hi[1] < a.lo[1] || a.hi[2] < b.lo[2] ||
+           b.hi[2] < a.lo[2]);
+}
+
+}  // namespace
+
+struct GuardWorkspace::Scratch {
+  std::vector<Tri> tris;                                  //!< all meshes, ordered by (mesh, index)
+  std::vector<std::size_t> tri_offset;                    //!< per mesh: id of its first triangle in tris
+  std::vector<std::int32_t> oversized;                    //!< ascending tri ids
+  std::vector<GridPart> parts;                            //!< one per Buckets item
+  std::vector<std::vector<std::int32_t>> fan_first, fan;  //!< per mesh: vertex -> incident triangles (rows)
+  std::vector<std::vector<std::uint8_t>> certified;       //!< per mesh, per vertex: star certificate
+  std::vector<std::int32_t> cursor;
+  std::vector<WorkItem> items;
+  Vec3 origin{0, 0, 0};
+  double cell = 1.0, inv_cell = 1.0;
+  std::int64_t nx = 1, ny = 1;  //!< cells along x and y
+  std::size_t buckets = 2;      //!< a power of two
+  bool all_active = true;
+
+  //! The linear cell index modulo the bucket count: no collisions while the grid has at most `buckets` cells, and
+  //! cells next to each other along x are next to each other in memory (mesh-ordered triangles write nearby).
+  std::uint64_t bucket_of(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    return static_cast<std::uint64_t>(x + nx * (y + ny * z)) & (buckets - 1);
+  }
+  std::int32_t coord(double x, int a) const {
+    return static_cast<std::int32_t>(std::clamp(std::floor((x - origin[a]) * inv_cell), 0.0, kMaxCellsPerAxis - 1));
+  }
+};
+
+GuardWorkspace::GuardWorkspace() : scratch_(std::make_unique<Scratch>()) {}
+GuardWorkspace::~GuardWorkspace() = default;
+GuardWorkspace::GuardWorkspace(GuardWorkspace&&) noexcept = default;
+GuardWorkspace& GuardWorkspace::operator=(GuardWorkspace&&) noexcept = default;
+
+namespace {
+
+using Scratch = GuardWorkspace::Scratch;
+
+void validate_meshes(const std::vector<GuardMesh>& meshes, const char* fn) {
+  auto fail = [&](std::size_t m, const std::string& what) {
+    throw InvalidInput(std::string(fn) + ": mesh " + std::to_string(m) + " " + what);
+  };
+  std::size_t total = 0;
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const GuardMesh& M = meshes[m];
+    const std::int64_t nv = static_cast<std::int64_t>(M.positions_lps_mm.size());
+    for (std::size_t v = 0; v < M.positions_lps_mm.size(); ++v)
+      if (!all_finite(M.positions_lps_mm[v])) fail(m, "vertex " + std::to_string(v) + " has a non-finite position");
+    for (std::size_t t = 0; t < M.triangles.size(); ++t) {
+      const Tri3& tri = M.triangles[t];
+      const std::string name = "triangle " + std::to_string(t);
+      for (std::int32_t v : tri)
+        if (v < 0 || v >= nv)
+          fail(m, name + " has vertex index " + std::to_string(v) + " outside [0, " + std::to_string(nv) + ")");
+      if (tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2])
+        fail(m, name + " repeats a vertex index (" + std::to_string(tri[0]) + ", " + std::to_string(tri[1]) + ", " +
+                    std::to_string(tri[2]) + ")");
+    }
+    total += M.triangles.size();
+  }
+  if (total >= (std::size_t{1} << 31))
+    throw InvalidInput(std::string(fn) + ": " + std::to_string(total) + " triangles, at most 2^31 - 1 supported");
+}
+
+void validate_query_options(double cell_size_mm, int threads, const char* fn) {
+  if (!(cell_size_mm >= 0.0) || !std::isfinite(cell_size_mm))
+    throw InvalidInput(std::string(fn) + ": cell_size_mm = " + std::to_string(cell_size_mm) +
+                       " must be finite and >= 0");
+  if (threads < 0) throw InvalidInput(std::string(fn) + ": threads = " + std::to_string(threads) + " must be >= 0");
+}
+
+//! Vertex -> incident triangles of every mesh (compressed rows); certificates reset to "not certified".
+void build_fans(Scratch& s, const std::vector<GuardMesh>& meshes) {
+  s.fan_first.resize(meshes.size());
+  s.fan.resize(meshes.size());
+  s.certified.resize(meshes.size());
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const GuardMesh& M = meshes[m];
+    auto &first = s.fan_first[m], &fan = s.fan[m];
+    first.assign(M.positions_lps_mm.size() + 1, 0);
+    for (const Tri3& t : M.triangles)
+      for (std::int32_t v : t) ++first[static_cast<std::size_t>(v) + 1];
+    for (std::size_t v = 0; v + 1 < first.size(); ++v) first[v + 1] += first[v];
+    fan.resize(static_cast<std::size_t>(first.back()));
+    s.cursor.assign(first.begin(), first.end() - 1);
+    for (std::size_t t = 0; t < M.triangles.size(); ++t)
+      for (std::int32_t v : M.triangles[t]) fan[static_cast<std::size_t>(s.cursor[v]++)] = static_cast<std::int32_t>(t);
+    s.certified[m].assign(M.positions_lps_mm.size(), 0);
+  }
+}
+
+//! Cell size and origin from the Tris items, cell ranges, oversized triangles and the number of buckets.
+void prepare_grid(Scratch& s, double cell_size_mm) {
+  double edge_sum = 0.0;
+  Vec3 lo{0, 0, 0}, hi{0, 0, 0};
+  bool any = false;
+  for (const WorkItem& it : s.items) {
+    if (it.kind != WorkItem::Kind::Tris) continue;
+    edge_sum += it.edge_sum;
+    for (int a = 0; a < 3 && it.any; ++a) {
+      lo[a] = any ? std::min(lo[a], it.lo[a]) : it.lo[a];
+      hi[a] = any ? std::max(hi[a], it.hi[a]) : it.hi[a];
+    }
+    any = any || it.any;
+  }
+  s.cell = cell_size_mm > 0.0 ? cell_size_mm : 2.0 * edge_sum / static_cast<double>(std::max<std::size_t>(1, s.tris.size()));
+  if (!(s.cell > 0.0) || !std::isfinite(s.cell)) s.cell = 1.0;
+  for (int a = 0; a < 3; ++a) s.cell = std::max(s.cell, (hi[a] - lo[a]) / (kMaxCellsPerAxis - 1));
+  s.inv_cell = 1.0 / s.cell;
+  s.origin = lo;
+  s.oversized.clear();
+  std::size_t potential = 0;
+  s.all_active = true;
+  for (std::size_t i = 0; i < s.tris.size(); ++i) {
+    Tri& t = s.tris[i];
+    s.all_active = s.all_active && (t.flags & kActive);
+    if (t.flags & kDegenerate) continue;
+    double n = 1;
+    for (int a = 0; a < 3 && !(t.flags & kOversized); ++a) {
+      t.clo[a] = s.coord(t.lo[a], a);
+      t.chi[a] = s.coord(t.hi[a], a);
+      n *= t.chi[a] - t.clo[a] + 1;
+    }
+    if (n > kMaxCellsPerTriangle) t.flags |= kOversized;
+    if (t.flags & kOversized)
+      s.oversized.push_back(static_cast<std::int32_t>(i));
+    else
+      potential += static_cast<std::size_t>(n);
+  }
+  // About 30 entries share a cell at the automatic cell size: a quarter bucket per entry keeps collisions rare.
+  s.buckets = std::max(kChunk, std::bit_ceil(std::max<std::size_t>(potential / 4, 1)));
+  s.nx = s.coord(hi[0], 0) + 1;
+  s.ny = s.coord(hi[1], 1) + 1;
+}
+
+//! Counting sort of the entries of part `part` of `parts` into `g`: bucket b belongs to part (b / kChunk) % parts
+//! (interleaved slabs balance the parts). With some triangles inactive, only buckets holding an active triangle's
+//! cell are kept, which is all the pairs need.
+void build_grid_part(const Scratch& s, GridPart& g, std::size_t part, std::size_t parts, bool self) {
+  const std::size_t nb = (s.buckets / kChunk + parts - 1) / parts * kChunk;
+  auto for_each_entry = [&](bool active_only, const auto& fn) {  // fn(tri, local bucket, key, mask)
+    for (std::size_t i = 0; i < s.tris.size(); ++i) {
+      const Tri& t = s.tris[i];
+      if ((t.flags & (kDegenerate | kOversized)) || (active_only && !(t.flags & kActive))) continue;
+      for (std::int32_t z = t.clo[2]; z <= t.chi[2]; ++z)
+        for (std::int32_t y = t.clo[1]; y <= t.chi[1]; ++y)
+          for (std::int32_t x = t.clo[0]; x <= t.chi[0]; ++x) {
+            const std::uint64_t b = s.bucket_of(x, y, z), chunk = b / kChunk;
+            if (chunk % parts == part)
+              fn(i, (chunk / parts) * kChunk + b % kChunk, pack(x, y, z),
+                 (x == t.clo[0]) | (y == t.clo[1]) << 1 | (z == t.clo[2]) << 2);
+          }
+    }
+  };
+  if (!s.all_active) {
+    g.wanted.assign(nb, 0);
+    for_each_entry(true, [&](std::size_t, std::size_t b, std::uint64_t, std::int32_t) { g.wanted[b] = 1; });
+  }
+  auto keep = [&](std::size_t b) { return s.all_active || g.wanted[b] != 0; };
+  g.begin.assign(nb + 1, 0);
+  for_each_entry(false, [&](std::size_t, std::size_t b, std::uint64_t, std::int32_t) { g.begin[b + 1] += keep(b); });
+  for (std::size_t b = 0; b < nb; ++b) g.begin[b + 1] += g.begin[b];
+  g.entries.resize(g.begin[nb]);
+  g.cursor.assign(g.begin.begin(), g.begin.end() - 1);
+  for_each_entry(false, [&](std::size_t i, std::size_t b, std::uint64_t key, std::int32_t mask) {
+    if (!keep(b)) return;
+    const Tri& t = s.tris[i];
+    const std::uint8_t* cert = self ? s.certified[static_cast<std::size_t>(t.mesh)].data() : nullptr;
+    const bool certified = cert && cert[t.v[0]] == 1 && cert[t.v[1]] == 1 && cert[t.v[2]] == 1;
+    const std::int32_t bits = mask | ((t.flags & kActive) ? kActiveBit : 0) | (certified ? 0 : kUncertifiedBit);
+    g.entries[g.cursor[b]++] = {key, t.lo, t.hi, t.v, static_cast<std::uint32_t>(i), t.mesh, bits};
+  });
+}
+
+// ------------------------------------------------------------------ the search
+
+struct Search {
+  Scratch& s;
+  const std::vector<GuardMesh>& meshes;
+  const std::vector<std::vector<std::uint8_t>>* active;
+  bool self = true, between = true;
+
+  //! Exact test of tris i < j (not settled by a certificate), appended to item.pairs when they meet.
+  void test(std::size_t i, std::size_t j, WorkItem& item) const {
+    const Tri &a = s.tris[i], &b = s.tris[j];
+    const auto& XA = meshes[static_cast<std::size_t>(a.mesh)].positions_lps_mm;
+    const auto& XB = meshes[static_cast<std::size_t>(b.mesh)].positions_lps_mm;
+    if (a.mesh == b.mesh && share_certified(a.v, b.v, s.certified[static_cast<std::size_t>(a.mesh)].data())) return;
+    const bool meet = a.mesh == b.mesh ? faces_of_one_mesh_meet(XA, a.v, b.v)
+                                       : triangles_meet(P3(XA[a.v[0]]), P3(XA[a.v[1]]), P3(XA[a.v[2]]),
+                                                        P3(XB[b.v[0]]), P3(XB[b.v[1]]), P3(XB[b.v[2]]));
+    if (meet) item.pairs.push_back({a.mesh, a.index, b.mesh, b.index});
+  }
+  void tris(WorkItem& item) const {
+    const std::size_t m = static_cast<std::size_t>(item.mesh);
+    const auto& X = meshes[m].positions_lps_mm;
+    for (std::size_t t = item.begin; t < item.end; ++t) {
+      Tri& tri = s.tris[s.tri_offset[m] + t];
+      tri.v = meshes[m].triangles[t];
+      tri.mesh = item.mesh;
+      tri.index = static_cast<std::int32_t>(t);
+      const Vec3 &p0 = X[tri.v[0]], &p1 = X[tri.v[1]], &p2 = X[tri.v[2]];
+      tri.flags = (active == nullptr || (*active)[m][t] != 0) ? kActive : 0;
+      if (CGAL::collinear(P3(p0), P3(p1), P3(p2))) tri.flags |= kDegenerate;
+      for (int a = 0; a < 3; ++a) {
+        tri.lo[a] = round_float(std::min({p0[a], p1[a], p2[a]}), false);
+        tri.hi[a] = round_float(std::max({p0[a], p1[a], p2[a]}), true);
+        if (!std::isfinite(tri.lo[a]) || !std::isfinite(tri.hi[a])) tri.flags |= kOversized;  // beyond float range
+      }
+      item.edge_sum += norm(p1 - p0);
+      if (tri.flags & (kDegenerate | kOversized)) continue;
+      for (int a = 0; a < 3; ++a) {
+        item.lo[a] = item.any ? std::min<double>(item.lo[a], tri.lo[a]) : tri.lo[a];
+        item.hi[a] = item.any ? std::max<double>(item.hi[a], tri.hi[a]) : tri.hi[a];
+      }
+      item.any = true;
+    }
+  }
+  void stars(const WorkItem& item) const {
+    const std::size_t m = static_cast<std::size_t>(item.mesh);
+    const auto &first = s.fan_first[m], &fan = s.fan[m];
+    auto& cert = s.certified[m];
+    for (std::size_t v = item.begin; v < item.end; ++v)
+      if (cert[v] == kStarWanted)
+        cert[v] = star_certified(meshes[m].positions_lps_mm, meshes[m].triangles, fan.data() + first[v],
+                                 first[v + 1] - first[v], static_cast<std::int32_t>(v));
+  }
+  void oversized(WorkItem& item) const {
+    const std::size_t o = item.begin;
+    const Tri& to = s.tris[o];
+    for (std::size_t j = 0; j < s.tris.size(); ++j) {
+      const Tri& t = s.tris[j];
+      if (j == o || (t.flags & kDegenerate) || ((t.flags & kOversized) && j < o)) continue;  // oversized pairs once
+      if (!((to.flags | t.flags) & kActive) || !(to.mesh == t.mesh ? self : between) || !boxes_overlap(to, t)) continue;
+      ++item.candidates;
+      test(std::min(j, o), std::max(j, o), item);
+    }
+  }
+  void buckets(WorkItem& item) const {
+    GridPart& g = s.parts[item.begin];
+    build_grid_part(s, g, item.begin, item.end, self);
+    for (std::size_t b = 0; b + 1 < g.begin.size(); ++b) {
+      const auto e0 = g.entries.begin() + g.begin[b], e1 = g.entries.begin() + g.begin[b + 1];
+      if (e1 - e0 < 2) continue;
+      if (!std::all_of(e0, e1, [&](const Entry& e) { return e.key == e0->key; }))  // a collision: rare
+        std::stable_sort(e0, e1, [](const Entry& x, const Entry& y) { return x.key < y.key; });
+      for (auto c0 = e0; c0 != e1;) {
+        const auto c1 = std::find_if(c0, e1, [&](const Entry& e) { return e.key != c0->key; });
+        if (c1 - c0 >= 2) {
+          g.cell.load(&*c0, static_cast<std::size_t>(c1 - c0));
+          pairs_in_cell(g.cell, item);
+        }
+        c0 = c1;
+      }
+    }
+  }
+  //! All pairs of one cell. The partner loop is branch-free: this cell holds the low corner of the boxes'
+  //! intersection, one is active, the kind (self / between) is wanted, the boxes overlap, and they are not two
+  //! triangles of one mesh sharing a vertex when all their stars are certified; the few that pass get exact tests.
+  void pairs_in_cell(Cell& c, WorkItem& item) const {
+    const std::size_t n = c.tri.size();
+    const std::int32_t want_self = self, want_between = between;
+    const float *lx = c.lx.data(), *ly = c.ly.data(), *lz = c.lz.data();
+    const float *hx = c.hx.data(), *hy = c.hy.data(), *hz = c.hz.data();
+    const std::int32_t *v0 = c.v0.data(), *v1 = c.v1.data(), *v2 = c.v2.data(), *mesh = c.mesh.data();
+    const std::int32_t* cbits = c.bits.data();
+    std::int32_t* needs = c.need.data();
+    for (std::size_t p = 0; p + 1 < n; ++p) {
+      const float alx = lx[p], aly = ly[p], alz = lz[p], ahx = hx[p], ahy = hy[p], ahz = hz[p];
+      const std::int32_t a0 = v0[p], a1 = v1[p], a2 = v2[p], am = mesh[p], ab = cbits[p];
+      std::int32_t count = 0, any = 0;
+      for (std::size_t q = p + 1; q < n; ++q) {
+        const std::int32_t bits = ab | cbits[q];
+        const std::int32_t base = ((bits & 7) == 7) & ((bits & kActiveBit) != 0) & (lx[q] <= ahx) & (alx <= hx[q]) &
+                                  (ly[q] <= ahy) & (aly <= hy[q]) & (lz[q] <= ahz) & (alz <= hz[q]);
+        const std::int32_t same = mesh[q] == am;
+        const std::int32_t kind = base & ((same & want_self) | ((1 - same) & want_between));
+        const std::int32_t shares = same & ((v0[q] == a0) | (v0[q] == a1) | (v0[q] == a2) | (v1[q] == a0) |
+                                            (v1[q] == a1) | (v1[q] == a2) | (v2[q] == a0) | (v2[q] == a1) |
+                                            (v2[q] == a2));
+        const std::int32_t need = kind & ((1 - shares) | ((bits & kUncertifiedBit) != 0));
+        count += kind;
+        any |= need;
+        needs[q] = need;
+      }
+      item.candidates += count;
+      if (any)
+        for (std::size_t q = p + 1; q < n; ++q)
+          if (needs[q]) test(c.tri[p], c.tri[q], item);
+    }
+  }
+};
+
+//! Runs items [first, end) on the workers.
+void run_items(Scratch& s, std::size_t first, int threads, const Search& search) {
+  std::atomic<std::size_t> next{first};
+  std::atomic<bool> stop{false};
+  const std::size_t n = s.items.size();
+  run_workers(resolve_threads(threads, static_cast<std::int64_t>(n - first)), stop, [&](int) {
+    for (std::size_t i = next++; i < n && !stop; i = next++) {
+      WorkItem& item = s.items[i];
+      switch (item.kind) {
+        case WorkItem::Kind::Tris: search.tris(item); break;
+        case WorkItem::Kind::Stars: search.stars(item); break;
+        case WorkItem::Kind::Buckets: search.buckets(item); break;
+        case WorkItem::Kind::Oversized: search.oversized(item); break;
+      }
+    }
+  });
+}
+
+IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes, const IntersectionQueryOptions& o,
+                               const std::vector<std::vector<std::uint8_t>>* active) {
+  IntersectionQueryResult result;
+  const Search search{s, meshes, active, o.self, o.between};
+  // Phase 1: triangles (boxes, degeneracy) and star certificates.
+  s.items.clear();
+  s.tri_offset.assign(meshes.size(), 0);
+  std::size_t total = 0;
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    s.tri_offset[m] = total;
+    total += meshes[m].triangles.size();
+    for (std::size_t t = 0; t < meshes[m].triangles.size(); t += kTrisPerItem)
+      s.items.emplace_back(WorkItem::Kind::Tris, t, std::min(meshes[m].triangles.size(), t + kTrisPerItem), m);
+  }
+  s.tris.resize(total);
+  s.certified.clear();
+  if (o.self) {
+    build_fans(s, meshes);
+    // Only the vertices of active triangles need stars: a wanted pair has an active triangle, and the vertices it
+    // shares are that triangle's (a vertex left uncertified only costs exact tests).
+    for (std::size_t m = 0; m < meshes.size(); ++m) {
+      const auto& tris = meshes[m].triangles;
+      for (std::size_t t = 0; t < tris.size(); ++t)
+        if (active == nullptr || (*active)[m][t])
+          for (std::int32_t v : tris[t]) s.certified[m][static_cast<std::size_t>(v)] = kStarWanted;
+      for (std::size_t v = 0; v < meshes[m].positions_lps_mm.size(); v += kVerticesPerItem)
+        s.items.emplace_back(WorkItem::Kind::Stars, v,
+                             std::min(meshes[m].positions_lps_mm.size(), v + kVerticesPerItem), m);
+    }
+  }
+  run_items(s, 0, o.threads, search);
+  for (const auto& c : s.certified) result.certified_vertices += std::count(c.begin(), c.end(), 1);
+  if (o.self)
+    for (const Tri& t : s.tris)
+      if ((t.flags & kDegenerate) && (t.flags & kActive)) result.pairs.push_back({t.mesh, t.index, t.mesh, t.index});
+  // Phase 2: one share of the buckets per worker, which builds its part of the grid and tests its pairs (each pair
+  // in its low cell's bucket, so the pairs do not depend on the split), and the oversized triangles.
+  prepare_grid(s, o.cell_size_mm);
+  result.cell_size_mm = s.cell;
+  if (o.self || o.between) {
+    const std::size_t first = s.items.size();
+    const auto parts = static_cast<std::size_t>(resolve_threads(o.threads, static_cast<std::int64_t>(s.buckets / kChunk)));
+    if (s.parts.size() < parts) s.parts.resize(parts);
+    for (std::size_t k = 0; k < parts; ++k) s.items.emplace_back(WorkItem::Kind::Buckets, k, parts);
+    for (std::int32_t t : s.oversized) s.items.emplace_back(WorkItem::Kind::Oversized, static_cast<std::size_t>(t), 0);
+    run_items(s, first, o.threads, search);
+    for (const WorkItem& item : s.items) {
+      result.pairs.insert(result.pairs.end(), item.pairs.begin(), item.pairs.end());
+      result.candidates_tested += item.candidates;
+    }
+  }
+  std::sort(result.pairs.begin(), result.pairs.end());
+  result.truncated = result.pairs.size() > o.max_pairs;
+  if (result.truncated) result.pairs.resize(o.max_pairs);
+  return result;
+}
+
+std::string describe(const TrianglePair& p) {
+  const std::string a = "mesh " + std::to_string(p.mesh_a) + " triangle " + std::to_string(p.tri_a);
+  if (p.mesh_a == p.mesh_b && p.tri_a == p.tri_b) return a + " is degenerate (collinear vertices)";
+  return a + " and mesh " + std::to_string(p.mesh_b) + " triangle " + std::to_string(p.tri_b) + " intersect";
+}
+
+}  // namespace
+
+IntersectionQueryResult find_intersecting_triangles(const std::vector<GuardMesh>& meshes,
+                                                    const IntersectionQueryOptions& options,
+                                                    GuardWorkspace* workspace) {
+  validate_query_options(options.cell_size_mm, options.threads, "find_intersecting_triangles");
+  validate_meshes(meshes, "find_intersecting_triangles");
+  GuardWorkspace local;
+  return detect((workspace ? *workspace : local).scratch(), meshes, options, nullptr);
+}
+
+GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector<std::vector<Vec3>>& after,
+                               const GuardOptions& options, GuardWorkspace* workspace) {
+  const char* fn = "revert_until_clean";
+  validate_query_options(options.cell_size_mm, options.threads, fn);
+  if (after.size() != before.size())
+    throw InvalidInput(std::string(fn) + ": " + std::to_string(after.size()) + " meshes after, " +
+                       std::to_string(before.size()) + " before");
+  std::vector<GuardMesh> current(before.size());
+  for (std::size_t m = 0; m < before.size(); ++m) {
+    if (after[m].size() != before[m].positions_lps_mm.size())
+      throw InvalidInput(std::string(fn) + ": mesh " + std::to_string(m) + " has " + std::to_string(after[m].size()) +
+                         " positions after, " + std::to_string(before[m].positions_lps_mm.size()) + " before");
+    current[m] = {before[m].triangles, after[m]};
+  }
+  validate_meshes(before, fn);
+  validate_meshes(current, fn);
+  GuardWorkspace local;
+  Scratch& s = (workspace ? *workspace : local).scratch();
+  build_fans(s, current);  // incident triangles of the reverted vertices (each detect rebuilds the same rows in place)
+  const auto &first = s.fan_first, &fan = s.fan;
+
+  const IntersectionQueryOptions query{
+      .cell_size_mm = options.cell_size_mm, .threads = options.threads, .self = options.self, .between = options.between};
+  GuardResult result;
+  result.reverted.resize(before.size());
+  std::vector<std::vector<std::uint8_t>> active(before.size());
+  auto moved = [&](std::size_t m, std::int32_t v) {
+    return after[m][static_cast<std::size_t>(v)] != before[m].positions_lps_mm[static_cast<std::size_t>(v)];
+  };
+  auto any_moved = [&](std::int32_t m, std::int32_t t) {
+    const Tri3& tri = before[static_cast<std::size_t>(m)].triangles[static_cast<std::size_t>(t)];
+    return moved(m, tri[0]) || moved(m, tri[1]) || moved(m, tri[2]);
+  };
+  auto revert = [&](std::int32_t mesh, std::int32_t t) {
+    const auto m = static_cast<std::size_t>(mesh);
+    for (std::int32_t v : before[m].triangles[static_cast<std::size_t>(t)]) {
+      if (!moved(m, v)) continue;
+      const auto vs = static_cast<std::size_t>(v);
+      after[m][vs] = before[m].positions_lps_mm[vs];
+      result.reverted[m].push_back(v);
+      for (std::int32_t k = first[m][vs]; k < first[m][vs + 1]; ++k) active[m][static_cast<std::size_t>(fan[m][k])] = 1;
+    }
+  };
+  for (bool first_round = true;; first_round = false) {
+    const IntersectionQueryResult found = detect(s, current, query, first_round ? nullptr : &active);
+    if (first_round) result.pairs_found_first_round = static_cast<std::int64_t>(found.pairs.size());
+    if (found.pairs.empty()) break;
+    ++result.rounds;
+    for (const TrianglePair& p : found.pairs)  // all vertices at `before`: the pair intersects in `before`
+      if (!any_moved(p.mesh_a, p.tri_a) && !any_moved(p.mesh_b, p.tri_b))
+        throw InternalError(std::string(fn) + ": the configuration before the step is not intersection-free: " +
+                            describe(p) + " with all their vertices at their before positions");
+    for (std::size_t m = 0; m < before.size(); ++m) active[m].assign(before[m].triangles.size(), 0);
+    for (const TrianglePair& p : found.pairs) {
+      revert(p.mesh_a, p.tri_a);
+      revert(p.mesh_b, p.tri_b);
+    }
+  }
+  for (auto& r : result.reverted) {
+    std::sort(r.begin(), r.end());
+    result.total_reverted += static_cast<std::int64_t>(r.size());
+  }
+  return result;
+}
+
+}  // namespace psm

@@ -1,0 +1,77 @@
+// organ_mask: rasterise each mesh on the organ's bounding box of the grid, fill the seams between pairs of meshes
+// with exact distance transforms, paste the box into the full grid.
+#include "stages/segment/organ_mask.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "pipeline/errors.h"
+#include "stages/evaluate/metrics.h"
+#include "stages/preprocess/preprocess.h"
+#include "stages/segment/rasterize.h"
+
+namespace psm {
+
+OrganMaskResult organ_mask(const std::vector<SurfaceMesh>& closed_meshes, const Grid& grid,
+                           const OrganMaskOptions& options) {
+  validate_grid(grid, "organ_mask");
+  if (!(options.seam_gap_mm >= 0.0) || !std::isfinite(options.seam_gap_mm))
+    throw InvalidInput("organ_mask: seam_gap_mm must be finite and >= 0, got " + std::to_string(options.seam_gap_mm));
+  OrganMaskResult out;
+  out.mask.grid = grid;
+  out.mask.voxels.assign(static_cast<std::size_t>(grid.voxel_count()), 0);
+  if (closed_meshes.empty()) return out;
+
+  // Bounding box of all meshes in index space, grown by the gap and a voxel, clamped to the grid.
+  IndexBox box;
+  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  for (const SurfaceMesh& m : closed_meshes)
+    for (const Vec3& p : m.vertices_lps_mm) {
+      const Vec3 ijk = grid.lps_to_index(p);
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], ijk[a]), hi[a] = std::max(hi[a], ijk[a]);
+    }
+  for (int a = 0; a < 3; ++a) {
+    const double grow = options.seam_gap_mm / grid.spacing_mm[a] + 1.0;
+    box.lo[a] = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor(lo[a] - grow)), 0, grid.size[a]);
+    box.hi[a] = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::ceil(hi[a] + grow)) + 1, 0, grid.size[a]);
+    if (box.hi[a] <= box.lo[a]) return out;  // entirely outside the grid
+  }
+  const Grid sub = crop_grid(grid, box);
+  const std::size_t n = static_cast<std::size_t>(sub.voxel_count());
+
+  std::vector<std::uint8_t> inside(n, 0), seam(n, 0);
+  std::vector<Image<double>> d2;  // per mesh, squared distance to its voxels (only with seams)
+  for (const SurfaceMesh& m : closed_meshes) {
+    const Mask one =
+        rasterize_meshes({m}, sub, {.labels = {}, .fill_rule = FillRule::NonZero, .threads = options.threads});
+    for (std::size_t i = 0; i < n; ++i) inside[i] |= one.voxels[i];
+    if (options.seam_gap_mm > 0.0 && closed_meshes.size() > 1)
+      d2.push_back(squared_distance_transform_mm2(one, options.threads));
+  }
+  if (!d2.empty()) {
+    std::vector<std::uint8_t> other(n, 0);
+    if (options.exclude != nullptr && !options.exclude->empty())
+      other = rasterize_meshes(*options.exclude, sub,
+                               {.labels = {}, .fill_rule = FillRule::NonZero, .threads = options.threads})
+                  .voxels;
+    const double g2 = options.seam_gap_mm * options.seam_gap_mm;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (inside[i] || other[i]) continue;
+      int near = 0;
+      for (const Image<double>& d : d2) near += d.voxels[i] <= g2;
+      if (near >= 2) seam[i] = 1;
+    }
+  }
+  for (std::int64_t k = 0; k < sub.size[2]; ++k)
+    for (std::int64_t j = 0; j < sub.size[1]; ++j)
+      for (std::int64_t i = 0; i < sub.size[0]; ++i) {
+        const std::size_t s = static_cast<std::size_t>(i + sub.size[0] * (j + sub.size[1] * k));
+        if (!(inside[s] || seam[s])) continue;
+        out.mask.at(box.lo[0] + i, box.lo[1] + j, box.lo[2] + k) = 1;
+        (inside[s] ? out.union_voxels : out.seam_voxels)++;
+      }
+  return out;
+}
+
+}  // namespace psm
