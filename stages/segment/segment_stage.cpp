@@ -212,7 +212,7 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
   ctx.metric("time_s", {{"search_cpu", search}, {"checks_cpu", checks}, {"solve_cpu", solve},
                         {"intermesh", inter}, {"guard", guard}});
   if (!r.converged)
-    ctx.warn("segment: not converged after " + std::to_string(r.iterations) +
+    ctx.warn("not converged after " + std::to_string(r.iterations) +
              " iterations (segment.iteration.max_iterations); the meshes are the last iteration's");
 
   if (data.config.output.write_previews) {
