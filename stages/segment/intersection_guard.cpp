@@ -27,11 +27,10 @@ using K = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Point = K::Point_3;
 using Tri3 = std::array<std::int32_t, 3>;
 
-constexpr double kMaxCellsPerAxis = 1 << 20;  // keeps the packed 3 x 21-bit cell key exact
-constexpr double kMaxCellsPerTriangle = 512;  // larger boxes are tested against every box instead
-constexpr std::size_t kVerticesPerItem = 4096, kTrisPerItem = 8192;
-constexpr std::size_t kChunk = 1024;  // buckets per slab of a grid part
-constexpr int kMaxFan = 32;           // larger stars are not certified (their pairs get exact tests one by one)
+constexpr double kMaxCellsPerAxis = 1 << 20;                   // keeps the packed 3 x 21-bit cell key exact
+constexpr double kMaxCellsPerTriangle = 512;                   // larger boxes are tested against every box instead
+constexpr std::size_t kVerticesPerItem = 4096, kChunk = 1024;  // kChunk: buckets per slab of a grid part
+constexpr int kMaxFan = 32;  // larger stars are not certified (their pairs get exact tests one by one)
 constexpr std::uint8_t kDegenerate = 1, kOversized = 2, kActive = 4;  // Tri::flags
 constexpr std::uint8_t kStarWanted = 2;  // in Scratch::certified, besides 0 = not certified and 1 = certified
 constexpr std::int32_t kActiveBit = 8, kUncertifiedBit = 16;  // Entry::bits, above the 3-bit mask
@@ -40,15 +39,10 @@ Point P3(const Vec3& p) { return Point(p[0], p[1], p[2]); }
 
 // ------------------------------------------------------------------ exact predicates
 
-//! a and b lie strictly on the same side of the plane through p, q, r.
-bool same_strict_side(const Point& p, const Point& q, const Point& r, const Point& a, const Point& b) {
-  const CGAL::Orientation oa = CGAL::orientation(p, q, r, a);
-  return oa != CGAL::COPLANAR && CGAL::orientation(p, q, r, b) == oa;
-}
-
 //! The closed segment s0 s1 meets the closed triangle t0 t1 t2 (both non-degenerate).
 bool segment_meets_triangle(const Point& s0, const Point& s1, const Point& t0, const Point& t1, const Point& t2) {
-  if (same_strict_side(t0, t1, t2, s0, s1)) return false;
+  const CGAL::Orientation o = CGAL::orientation(t0, t1, t2, s0);
+  if (o != CGAL::COPLANAR && CGAL::orientation(t0, t1, t2, s1) == o) return false;  // strictly on one side
   return CGAL::do_intersect(K::Segment_3(s0, s1), K::Triangle_3(t0, t1, t2));
 }
 
@@ -144,62 +138,40 @@ bool share_certified(const Tri3& a, const Tri3& b, const std::uint8_t* certified
 // ------------------------------------------------------------------ the scratch data
 
 struct Tri {
-  std::array<float, 3> lo{}, hi{};             //!< bounding box, rounded outward
-  std::array<std::int32_t, 3> clo{}, chi{};    //!< its cell range
-  Tri3 v{};                                    //!< vertex indices in its mesh
+  std::array<float, 3> lo{}, hi{};           //!< bounding box, rounded outward
+  std::array<std::int32_t, 3> clo{}, chi{};  //!< its cell range
+  Tri3 v{};                                  //!< vertex indices in its mesh
   std::int32_t mesh = 0, index = 0;
   std::uint8_t flags = 0;
 };
 
-//! One cell of one triangle, with what the pair loop needs.
-struct Entry {
-  std::uint64_t key = 0;            //!< packed cell
-  std::array<float, 3> lo{}, hi{};  //!< the triangle's box
-  Tri3 v{};                         //!< its vertices
-  std::uint32_t tri = 0;            //!< index into Scratch::tris
-  std::int32_t mesh = 0;
+//! One worker's share of the buckets: its grid entries (one per cell of a triangle) grouped by bucket, by tri within
+//! a bucket, as arrays so that the loop over partners vectorises. Kept in the scratch between calls.
+struct GridPart {
+  std::vector<std::uint32_t> begin, cursor;   //!< per bucket of the share (+1): offsets into the entries
+  std::vector<std::uint8_t> wanted;           //!< per bucket of the share: holds an active triangle's cell
+  std::vector<float> lx, ly, lz, hx, hy, hz;  //!< the triangle's box
+  std::vector<std::int32_t> key0, key1;       //!< the packed cell key, low and high halves
+  std::vector<std::int32_t> v0, v1, v2, mesh;
   //! kUncertifiedBit (a vertex's star is not certified), kActiveBit, bit a < 3: the box starts in this cell along a
-  std::int32_t bits = 0;
-};
-
-//! The entries of one cell as arrays, so that the loop over partners vectorises.
-struct Cell {
-  std::vector<float> lx, ly, lz, hx, hy, hz;
-  std::vector<std::int32_t> v0, v1, v2, mesh, bits, need;  //!< need: exact test of the current pair needed
-  std::vector<std::uint32_t> tri;
-  void load(const Entry* e, std::size_t n) {
+  std::vector<std::int32_t> bits;
+  std::vector<std::int32_t> need;  //!< per partner of the current entry: exact test needed
+  std::vector<std::uint32_t> tri;  //!< index into Scratch::tris
+  void resize(std::size_t n) {
     for (auto* a : {&lx, &ly, &lz, &hx, &hy, &hz}) a->resize(n);
-    for (auto* a : {&v0, &v1, &v2, &mesh, &bits, &need}) a->resize(n);
+    for (auto* a : {&key0, &key1, &v0, &v1, &v2, &mesh, &bits, &need}) a->resize(n);
     tri.resize(n);
-    for (std::size_t k = 0; k < n; ++k) {
-      lx[k] = e[k].lo[0], ly[k] = e[k].lo[1], lz[k] = e[k].lo[2], hx[k] = e[k].hi[0], hy[k] = e[k].hi[1];
-      hz[k] = e[k].hi[2], v0[k] = e[k].v[0], v1[k] = e[k].v[1], v2[k] = e[k].v[2], mesh[k] = e[k].mesh;
-      bits[k] = e[k].bits, tri[k] = e[k].tri;
-    }
   }
 };
 
-//! One worker's share of the hash buckets and its entries (kept in the scratch between calls).
-struct GridPart {
-  std::vector<Entry> entries;                //!< grouped by bucket, by tri within a bucket
-  std::vector<std::uint32_t> begin, cursor;  //!< per bucket of the share (+1): offsets into entries
-  std::vector<std::uint8_t> wanted;          //!< per bucket of the share: holds an active triangle's cell
-  Cell cell;                                 //!< the cell being tested
-};
+struct Search;
 
 struct WorkItem {
-  enum class Kind { Tris, Stars, Buckets, Oversized };
-  WorkItem(Kind k, std::size_t b, std::size_t e, std::size_t m = 0)
-      : kind(k), begin(b), end(e), mesh(static_cast<std::int32_t>(m)) {}
-  Kind kind;
-  //! triangle or vertex range of `mesh` (Tris, Stars), part `begin` of `end` (Buckets), the tri in begin (Oversized)
-  std::size_t begin, end;
-  std::int32_t mesh;
-  std::vector<TrianglePair> pairs;
+  void (Search::*run)(WorkItem&) const;
+  std::size_t begin, end;  //!< vertex range of `mesh` (stars), part `begin` of `end` (buckets), a tri (oversized)
+  std::int32_t mesh = 0;
+  std::vector<TrianglePair> pairs = {};
   std::int64_t candidates = 0;
-  double edge_sum = 0.0;          //!< Tris: first-edge lengths
-  Vec3 lo{0, 0, 0}, hi{0, 0, 0};  //!< Tris: box of the finite boxes
-  bool any = false;
 };
 
 //! A float below (down) or above (up) x by about 1e-6 |x|, more than the float rounding error (6e-8 |x|); beyond the
@@ -208,19 +180,12 @@ float round_float(double x, bool up) {
   const double nudge = 1e-6 * std::abs(x) + 1e-30;
   return static_cast<float>(up ? x + nudge : x - nudge);
 }
-std::uint64_t pack(std::int64_t x, std::int64_t y, std::int64_t z) {
-  return (static_cast<std::uint64_t>(x) << 42) | (static_cast<std::uint64_t>(y) << 21) | static_cast<std::uint64_t>(z);
-}
-bool boxes_overlap(const Tri& a, const Tri& b) {
-  return !(a.hi[0] < b.lo[0] || b.hi[0] < a.lo[0] || a.hi[1] < b.lo[1] || b.hi[1] < a.lo[1] || a.hi[2] < b.lo[2] ||
-           b.hi[2] < a.lo[2]);
-}
+std::uint64_t pack(std::uint64_t x, std::uint64_t y, std::uint64_t z) { return x << 42 | y << 21 | z; }
 
 }  // namespace
 
 struct GuardWorkspace::Scratch {
   std::vector<Tri> tris;                                  //!< all meshes, ordered by (mesh, index)
-  std::vector<std::size_t> tri_offset;                    //!< per mesh: id of its first triangle in tris
   std::vector<std::int32_t> oversized;                    //!< ascending tri ids
   std::vector<GridPart> parts;                            //!< one per Buckets item
   std::vector<std::vector<std::int32_t>> fan_first, fan;  //!< per mesh: vertex -> incident triangles (rows)
@@ -252,7 +217,10 @@ namespace {
 
 using Scratch = GuardWorkspace::Scratch;
 
-void validate_meshes(const std::vector<GuardMesh>& meshes, const char* fn) {
+void validate(const std::vector<GuardMesh>& meshes, double cell_size_mm, int threads, const char* fn) {
+  if (!(cell_size_mm >= 0.0) || !std::isfinite(cell_size_mm))
+    throw InvalidInput(std::string(fn) + ": cell_size_mm = " + std::to_string(cell_size_mm) + " must be finite, >= 0");
+  if (threads < 0) throw InvalidInput(std::string(fn) + ": threads = " + std::to_string(threads) + " must be >= 0");
   auto fail = [&](std::size_t m, const std::string& what) {
     throw InvalidInput(std::string(fn) + ": mesh " + std::to_string(m) + " " + what);
   };
@@ -264,25 +232,18 @@ void validate_meshes(const std::vector<GuardMesh>& meshes, const char* fn) {
       if (!all_finite(M.positions_lps_mm[v])) fail(m, "vertex " + std::to_string(v) + " has a non-finite position");
     for (std::size_t t = 0; t < M.triangles.size(); ++t) {
       const Tri3& tri = M.triangles[t];
-      const std::string name = "triangle " + std::to_string(t);
+      auto name = [&] { return "triangle " + std::to_string(t); };
       for (std::int32_t v : tri)
         if (v < 0 || v >= nv)
-          fail(m, name + " has vertex index " + std::to_string(v) + " outside [0, " + std::to_string(nv) + ")");
+          fail(m, name() + " has vertex index " + std::to_string(v) + " outside [0, " + std::to_string(nv) + ")");
       if (tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2])
-        fail(m, name + " repeats a vertex index (" + std::to_string(tri[0]) + ", " + std::to_string(tri[1]) + ", " +
+        fail(m, name() + " repeats a vertex index (" + std::to_string(tri[0]) + ", " + std::to_string(tri[1]) + ", " +
                     std::to_string(tri[2]) + ")");
     }
     total += M.triangles.size();
   }
   if (total >= (std::size_t{1} << 31))
     throw InvalidInput(std::string(fn) + ": " + std::to_string(total) + " triangles, at most 2^31 - 1 supported");
-}
-
-void validate_query_options(double cell_size_mm, int threads, const char* fn) {
-  if (!(cell_size_mm >= 0.0) || !std::isfinite(cell_size_mm))
-    throw InvalidInput(std::string(fn) + ": cell_size_mm = " + std::to_string(cell_size_mm) +
-                       " must be finite and >= 0");
-  if (threads < 0) throw InvalidInput(std::string(fn) + ": threads = " + std::to_string(threads) + " must be >= 0");
 }
 
 //! Vertex -> incident triangles of every mesh (compressed rows); certificates reset to "not certified".
@@ -305,31 +266,49 @@ void build_fans(Scratch& s, const std::vector<GuardMesh>& meshes) {
   }
 }
 
-//! Cell size and origin from the Tris items, cell ranges, oversized triangles and the number of buckets.
-void prepare_grid(Scratch& s, double cell_size_mm) {
+//! Triangles (boxes, degeneracy), cell size and origin, cell ranges, oversized triangles and the bucket count.
+void prepare_grid(Scratch& s, const std::vector<GuardMesh>& meshes, double cell_size_mm,
+                  const std::vector<std::vector<std::uint8_t>>* active) {
+  std::size_t total = 0;
+  for (const GuardMesh& M : meshes) total += M.triangles.size();
+  s.tris.clear();
+  s.tris.reserve(total);
+  s.oversized.clear();
+  s.all_active = active == nullptr;
   double edge_sum = 0.0;
-  Vec3 lo{0, 0, 0}, hi{0, 0, 0};
-  bool any = false;
-  for (const WorkItem& it : s.items) {
-    if (it.kind != WorkItem::Kind::Tris) continue;
-    edge_sum += it.edge_sum;
-    for (int a = 0; a < 3 && it.any; ++a) {
-      lo[a] = any ? std::min(lo[a], it.lo[a]) : it.lo[a];
-      hi[a] = any ? std::max(hi[a], it.hi[a]) : it.hi[a];
+  Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};  // of the finite boxes
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const auto& X = meshes[m].positions_lps_mm;
+    for (std::size_t i = 0; i < meshes[m].triangles.size(); ++i) {
+      Tri& t = s.tris.emplace_back();
+      t.v = meshes[m].triangles[i];
+      t.mesh = static_cast<std::int32_t>(m);
+      t.index = static_cast<std::int32_t>(i);
+      const Vec3 &p0 = X[t.v[0]], &p1 = X[t.v[1]], &p2 = X[t.v[2]];
+      t.flags = (active == nullptr || (*active)[m][i] != 0) ? kActive : 0;
+      if (CGAL::collinear(P3(p0), P3(p1), P3(p2))) t.flags |= kDegenerate;
+      for (int a = 0; a < 3; ++a) {
+        t.lo[a] = round_float(std::min({p0[a], p1[a], p2[a]}), false);
+        t.hi[a] = round_float(std::max({p0[a], p1[a], p2[a]}), true);
+        if (!std::isfinite(t.lo[a]) || !std::isfinite(t.hi[a])) t.flags |= kOversized;  // beyond the float range
+      }
+      edge_sum += norm(p1 - p0);
+      for (int a = 0; a < 3 && !(t.flags & (kDegenerate | kOversized)); ++a) {
+        lo[a] = std::min<double>(lo[a], t.lo[a]);
+        hi[a] = std::max<double>(hi[a], t.hi[a]);
+      }
     }
-    any = any || it.any;
   }
-  s.cell = cell_size_mm > 0.0 ? cell_size_mm : 2.0 * edge_sum / static_cast<double>(std::max<std::size_t>(1, s.tris.size()));
+  if (!(lo[0] <= hi[0])) lo = hi = {0, 0, 0};  // nothing to grid
+  const double n_tris = static_cast<double>(std::max<std::size_t>(1, s.tris.size()));
+  s.cell = cell_size_mm > 0.0 ? cell_size_mm : 2.0 * edge_sum / n_tris;
   if (!(s.cell > 0.0) || !std::isfinite(s.cell)) s.cell = 1.0;
   for (int a = 0; a < 3; ++a) s.cell = std::max(s.cell, (hi[a] - lo[a]) / (kMaxCellsPerAxis - 1));
   s.inv_cell = 1.0 / s.cell;
   s.origin = lo;
-  s.oversized.clear();
   std::size_t potential = 0;
-  s.all_active = true;
   for (std::size_t i = 0; i < s.tris.size(); ++i) {
     Tri& t = s.tris[i];
-    s.all_active = s.all_active && (t.flags & kActive);
     if (t.flags & kDegenerate) continue;
     double n = 1;
     for (int a = 0; a < 3 && !(t.flags & kOversized); ++a) {
@@ -376,7 +355,7 @@ void build_grid_part(const Scratch& s, GridPart& g, std::size_t part, std::size_
   g.begin.assign(nb + 1, 0);
   for_each_entry(false, [&](std::size_t, std::size_t b, std::uint64_t, std::int32_t) { g.begin[b + 1] += keep(b); });
   for (std::size_t b = 0; b < nb; ++b) g.begin[b + 1] += g.begin[b];
-  g.entries.resize(g.begin[nb]);
+  g.resize(g.begin[nb]);
   g.cursor.assign(g.begin.begin(), g.begin.end() - 1);
   for_each_entry(false, [&](std::size_t i, std::size_t b, std::uint64_t key, std::int32_t mask) {
     if (!keep(b)) return;
@@ -384,7 +363,11 @@ void build_grid_part(const Scratch& s, GridPart& g, std::size_t part, std::size_
     const std::uint8_t* cert = self ? s.certified[static_cast<std::size_t>(t.mesh)].data() : nullptr;
     const bool certified = cert && cert[t.v[0]] == 1 && cert[t.v[1]] == 1 && cert[t.v[2]] == 1;
     const std::int32_t bits = mask | ((t.flags & kActive) ? kActiveBit : 0) | (certified ? 0 : kUncertifiedBit);
-    g.entries[g.cursor[b]++] = {key, t.lo, t.hi, t.v, static_cast<std::uint32_t>(i), t.mesh, bits};
+    const std::uint32_t e = g.cursor[b]++;
+    g.lx[e] = t.lo[0], g.ly[e] = t.lo[1], g.lz[e] = t.lo[2], g.hx[e] = t.hi[0], g.hy[e] = t.hi[1], g.hz[e] = t.hi[2];
+    g.key0[e] = static_cast<std::int32_t>(key & 0xffffffffu), g.key1[e] = static_cast<std::int32_t>(key >> 32);
+    g.v0[e] = t.v[0], g.v1[e] = t.v[1], g.v2[e] = t.v[2], g.mesh[e] = t.mesh, g.bits[e] = bits;
+    g.tri[e] = static_cast<std::uint32_t>(i);
   });
 }
 
@@ -403,36 +386,11 @@ struct Search {
     const auto& XB = meshes[static_cast<std::size_t>(b.mesh)].positions_lps_mm;
     if (a.mesh == b.mesh && share_certified(a.v, b.v, s.certified[static_cast<std::size_t>(a.mesh)].data())) return;
     const bool meet = a.mesh == b.mesh ? faces_of_one_mesh_meet(XA, a.v, b.v)
-                                       : triangles_meet(P3(XA[a.v[0]]), P3(XA[a.v[1]]), P3(XA[a.v[2]]),
-                                                        P3(XB[b.v[0]]), P3(XB[b.v[1]]), P3(XB[b.v[2]]));
+                                       : triangles_meet(P3(XA[a.v[0]]), P3(XA[a.v[1]]), P3(XA[a.v[2]]), P3(XB[b.v[0]]),
+                                                        P3(XB[b.v[1]]), P3(XB[b.v[2]]));
     if (meet) item.pairs.push_back({a.mesh, a.index, b.mesh, b.index});
   }
-  void tris(WorkItem& item) const {
-    const std::size_t m = static_cast<std::size_t>(item.mesh);
-    const auto& X = meshes[m].positions_lps_mm;
-    for (std::size_t t = item.begin; t < item.end; ++t) {
-      Tri& tri = s.tris[s.tri_offset[m] + t];
-      tri.v = meshes[m].triangles[t];
-      tri.mesh = item.mesh;
-      tri.index = static_cast<std::int32_t>(t);
-      const Vec3 &p0 = X[tri.v[0]], &p1 = X[tri.v[1]], &p2 = X[tri.v[2]];
-      tri.flags = (active == nullptr || (*active)[m][t] != 0) ? kActive : 0;
-      if (CGAL::collinear(P3(p0), P3(p1), P3(p2))) tri.flags |= kDegenerate;
-      for (int a = 0; a < 3; ++a) {
-        tri.lo[a] = round_float(std::min({p0[a], p1[a], p2[a]}), false);
-        tri.hi[a] = round_float(std::max({p0[a], p1[a], p2[a]}), true);
-        if (!std::isfinite(tri.lo[a]) || !std::isfinite(tri.hi[a])) tri.flags |= kOversized;  // beyond float range
-      }
-      item.edge_sum += norm(p1 - p0);
-      if (tri.flags & (kDegenerate | kOversized)) continue;
-      for (int a = 0; a < 3; ++a) {
-        item.lo[a] = item.any ? std::min<double>(item.lo[a], tri.lo[a]) : tri.lo[a];
-        item.hi[a] = item.any ? std::max<double>(item.hi[a], tri.hi[a]) : tri.hi[a];
-      }
-      item.any = true;
-    }
-  }
-  void stars(const WorkItem& item) const {
+  void stars(WorkItem& item) const {
     const std::size_t m = static_cast<std::size_t>(item.mesh);
     const auto &first = s.fan_first[m], &fan = s.fan[m];
     auto& cert = s.certified[m];
@@ -447,7 +405,9 @@ struct Search {
     for (std::size_t j = 0; j < s.tris.size(); ++j) {
       const Tri& t = s.tris[j];
       if (j == o || (t.flags & kDegenerate) || ((t.flags & kOversized) && j < o)) continue;  // oversized pairs once
-      if (!((to.flags | t.flags) & kActive) || !(to.mesh == t.mesh ? self : between) || !boxes_overlap(to, t)) continue;
+      bool overlap = true;
+      for (int a = 0; a < 3; ++a) overlap = overlap && to.lo[a] <= t.hi[a] && t.lo[a] <= to.hi[a];
+      if (!overlap || !((to.flags | t.flags) & kActive) || !(to.mesh == t.mesh ? self : between)) continue;
       ++item.candidates;
       test(std::min(j, o), std::max(j, o), item);
     }
@@ -455,45 +415,34 @@ struct Search {
   void buckets(WorkItem& item) const {
     GridPart& g = s.parts[item.begin];
     build_grid_part(s, g, item.begin, item.end, self);
-    for (std::size_t b = 0; b + 1 < g.begin.size(); ++b) {
-      const auto e0 = g.entries.begin() + g.begin[b], e1 = g.entries.begin() + g.begin[b + 1];
-      if (e1 - e0 < 2) continue;
-      if (!std::all_of(e0, e1, [&](const Entry& e) { return e.key == e0->key; }))  // a collision: rare
-        std::stable_sort(e0, e1, [](const Entry& x, const Entry& y) { return x.key < y.key; });
-      for (auto c0 = e0; c0 != e1;) {
-        const auto c1 = std::find_if(c0, e1, [&](const Entry& e) { return e.key != c0->key; });
-        if (c1 - c0 >= 2) {
-          g.cell.load(&*c0, static_cast<std::size_t>(c1 - c0));
-          pairs_in_cell(g.cell, item);
-        }
-        c0 = c1;
-      }
-    }
+    for (std::size_t b = 0; b + 1 < g.begin.size(); ++b)
+      if (g.begin[b + 1] - g.begin[b] >= 2) pairs_in_bucket(g, g.begin[b], g.begin[b + 1], item);
   }
-  //! All pairs of one cell. The partner loop is branch-free: this cell holds the low corner of the boxes'
-  //! intersection, one is active, the kind (self / between) is wanted, the boxes overlap, and they are not two
-  //! triangles of one mesh sharing a vertex when all their stars are certified; the few that pass get exact tests.
-  void pairs_in_cell(Cell& c, WorkItem& item) const {
-    const std::size_t n = c.tri.size();
+  //! All pairs of the entries [e0, e1) of one bucket. The partner loop is branch-free: same cell, this cell holds the
+  //! low corner of the boxes' intersection, one is active, the kind (self / between) is wanted, the boxes overlap,
+  //! and they are not two triangles of one mesh sharing a vertex when all their stars are certified; the few that
+  //! pass get exact tests.
+  void pairs_in_bucket(GridPart& g, std::size_t e0, std::size_t e1, WorkItem& item) const {
     const std::int32_t want_self = self, want_between = between;
-    const float *lx = c.lx.data(), *ly = c.ly.data(), *lz = c.lz.data();
-    const float *hx = c.hx.data(), *hy = c.hy.data(), *hz = c.hz.data();
-    const std::int32_t *v0 = c.v0.data(), *v1 = c.v1.data(), *v2 = c.v2.data(), *mesh = c.mesh.data();
-    const std::int32_t* cbits = c.bits.data();
-    std::int32_t* needs = c.need.data();
-    for (std::size_t p = 0; p + 1 < n; ++p) {
+    const float *lx = g.lx.data(), *ly = g.ly.data(), *lz = g.lz.data();
+    const float *hx = g.hx.data(), *hy = g.hy.data(), *hz = g.hz.data();
+    const std::int32_t *k0 = g.key0.data(), *k1 = g.key1.data(), *v0 = g.v0.data(), *v1 = g.v1.data();
+    const std::int32_t *v2 = g.v2.data(), *mesh = g.mesh.data(), *cbits = g.bits.data();
+    std::int32_t* needs = g.need.data();
+    for (std::size_t p = e0; p + 1 < e1; ++p) {
       const float alx = lx[p], aly = ly[p], alz = lz[p], ahx = hx[p], ahy = hy[p], ahz = hz[p];
-      const std::int32_t a0 = v0[p], a1 = v1[p], a2 = v2[p], am = mesh[p], ab = cbits[p];
+      const std::int32_t a0 = v0[p], a1 = v1[p], a2 = v2[p], am = mesh[p], ab = cbits[p], ak0 = k0[p], ak1 = k1[p];
       std::int32_t count = 0, any = 0;
-      for (std::size_t q = p + 1; q < n; ++q) {
+      for (std::size_t q = p + 1; q < e1; ++q) {
         const std::int32_t bits = ab | cbits[q];
-        const std::int32_t base = ((bits & 7) == 7) & ((bits & kActiveBit) != 0) & (lx[q] <= ahx) & (alx <= hx[q]) &
-                                  (ly[q] <= ahy) & (aly <= hy[q]) & (lz[q] <= ahz) & (alz <= hz[q]);
+        const std::int32_t base = (k0[q] == ak0) & (k1[q] == ak1) & ((bits & 7) == 7) & ((bits & kActiveBit) != 0) &
+                                  (lx[q] <= ahx) & (alx <= hx[q]) & (ly[q] <= ahy) & (aly <= hy[q]) & (lz[q] <= ahz) &
+                                  (alz <= hz[q]);
         const std::int32_t same = mesh[q] == am;
         const std::int32_t kind = base & ((same & want_self) | ((1 - same) & want_between));
-        const std::int32_t shares = same & ((v0[q] == a0) | (v0[q] == a1) | (v0[q] == a2) | (v1[q] == a0) |
-                                            (v1[q] == a1) | (v1[q] == a2) | (v2[q] == a0) | (v2[q] == a1) |
-                                            (v2[q] == a2));
+        const std::int32_t shares =
+            same & ((v0[q] == a0) | (v0[q] == a1) | (v0[q] == a2) | (v1[q] == a0) | (v1[q] == a1) | (v1[q] == a2) |
+                    (v2[q] == a0) | (v2[q] == a1) | (v2[q] == a2));
         const std::int32_t need = kind & ((1 - shares) | ((bits & kUncertifiedBit) != 0));
         count += kind;
         any |= need;
@@ -501,8 +450,8 @@ struct Search {
       }
       item.candidates += count;
       if (any)
-        for (std::size_t q = p + 1; q < n; ++q)
-          if (needs[q]) test(c.tri[p], c.tri[q], item);
+        for (std::size_t q = p + 1; q < e1; ++q)
+          if (needs[q]) test(g.tri[p], g.tri[q], item);
     }
   }
 };
@@ -513,15 +462,7 @@ void run_items(Scratch& s, std::size_t first, int threads, const Search& search)
   std::atomic<bool> stop{false};
   const std::size_t n = s.items.size();
   run_workers(resolve_threads(threads, static_cast<std::int64_t>(n - first)), stop, [&](int) {
-    for (std::size_t i = next++; i < n && !stop; i = next++) {
-      WorkItem& item = s.items[i];
-      switch (item.kind) {
-        case WorkItem::Kind::Tris: search.tris(item); break;
-        case WorkItem::Kind::Stars: search.stars(item); break;
-        case WorkItem::Kind::Buckets: search.buckets(item); break;
-        case WorkItem::Kind::Oversized: search.oversized(item); break;
-      }
-    }
+    for (std::size_t i = next++; i < n && !stop; i = next++) (search.*s.items[i].run)(s.items[i]);
   });
 }
 
@@ -529,17 +470,8 @@ IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes,
                                const std::vector<std::vector<std::uint8_t>>* active) {
   IntersectionQueryResult result;
   const Search search{s, meshes, active, o.self, o.between};
-  // Phase 1: triangles (boxes, degeneracy) and star certificates.
+  // Phase 1: star certificates.
   s.items.clear();
-  s.tri_offset.assign(meshes.size(), 0);
-  std::size_t total = 0;
-  for (std::size_t m = 0; m < meshes.size(); ++m) {
-    s.tri_offset[m] = total;
-    total += meshes[m].triangles.size();
-    for (std::size_t t = 0; t < meshes[m].triangles.size(); t += kTrisPerItem)
-      s.items.emplace_back(WorkItem::Kind::Tris, t, std::min(meshes[m].triangles.size(), t + kTrisPerItem), m);
-  }
-  s.tris.resize(total);
   s.certified.clear();
   if (o.self) {
     build_fans(s, meshes);
@@ -550,26 +482,26 @@ IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes,
       for (std::size_t t = 0; t < tris.size(); ++t)
         if (active == nullptr || (*active)[m][t])
           for (std::int32_t v : tris[t]) s.certified[m][static_cast<std::size_t>(v)] = kStarWanted;
-      for (std::size_t v = 0; v < meshes[m].positions_lps_mm.size(); v += kVerticesPerItem)
-        s.items.emplace_back(WorkItem::Kind::Stars, v,
-                             std::min(meshes[m].positions_lps_mm.size(), v + kVerticesPerItem), m);
+      for (std::size_t v = 0, n = meshes[m].positions_lps_mm.size(); v < n; v += kVerticesPerItem)
+        s.items.push_back({&Search::stars, v, std::min(n, v + kVerticesPerItem), static_cast<std::int32_t>(m)});
     }
   }
   run_items(s, 0, o.threads, search);
   for (const auto& c : s.certified) result.certified_vertices += std::count(c.begin(), c.end(), 1);
+  // Phase 2: one share of the buckets per worker, which builds its part of the grid and tests its pairs (each pair
+  // in its low cell's bucket, so the pairs do not depend on the split), and the oversized triangles.
+  prepare_grid(s, meshes, o.cell_size_mm, active);
+  result.cell_size_mm = s.cell;
   if (o.self)
     for (const Tri& t : s.tris)
       if ((t.flags & kDegenerate) && (t.flags & kActive)) result.pairs.push_back({t.mesh, t.index, t.mesh, t.index});
-  // Phase 2: one share of the buckets per worker, which builds its part of the grid and tests its pairs (each pair
-  // in its low cell's bucket, so the pairs do not depend on the split), and the oversized triangles.
-  prepare_grid(s, o.cell_size_mm);
-  result.cell_size_mm = s.cell;
   if (o.self || o.between) {
     const std::size_t first = s.items.size();
-    const auto parts = static_cast<std::size_t>(resolve_threads(o.threads, static_cast<std::int64_t>(s.buckets / kChunk)));
+    const auto parts =
+        static_cast<std::size_t>(resolve_threads(o.threads, static_cast<std::int64_t>(s.buckets / kChunk)));
     if (s.parts.size() < parts) s.parts.resize(parts);
-    for (std::size_t k = 0; k < parts; ++k) s.items.emplace_back(WorkItem::Kind::Buckets, k, parts);
-    for (std::int32_t t : s.oversized) s.items.emplace_back(WorkItem::Kind::Oversized, static_cast<std::size_t>(t), 0);
+    for (std::size_t k = 0; k < parts; ++k) s.items.push_back({&Search::buckets, k, parts});
+    for (std::int32_t t : s.oversized) s.items.push_back({&Search::oversized, static_cast<std::size_t>(t), 0});
     run_items(s, first, o.threads, search);
     for (const WorkItem& item : s.items) {
       result.pairs.insert(result.pairs.end(), item.pairs.begin(), item.pairs.end());
@@ -582,10 +514,10 @@ IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes,
   return result;
 }
 
-std::string describe(const TrianglePair& p) {
-  const std::string a = "mesh " + std::to_string(p.mesh_a) + " triangle " + std::to_string(p.tri_a);
-  if (p.mesh_a == p.mesh_b && p.tri_a == p.tri_b) return a + " is degenerate (collinear vertices)";
-  return a + " and mesh " + std::to_string(p.mesh_b) + " triangle " + std::to_string(p.tri_b) + " intersect";
+//! The workspace of calls without one: kept per calling thread, as fresh pages cost more than the search.
+GuardWorkspace& thread_workspace() {
+  thread_local GuardWorkspace workspace;
+  return workspace;
 }
 
 }  // namespace
@@ -593,16 +525,13 @@ std::string describe(const TrianglePair& p) {
 IntersectionQueryResult find_intersecting_triangles(const std::vector<GuardMesh>& meshes,
                                                     const IntersectionQueryOptions& options,
                                                     GuardWorkspace* workspace) {
-  validate_query_options(options.cell_size_mm, options.threads, "find_intersecting_triangles");
-  validate_meshes(meshes, "find_intersecting_triangles");
-  GuardWorkspace local;
-  return detect((workspace ? *workspace : local).scratch(), meshes, options, nullptr);
+  validate(meshes, options.cell_size_mm, options.threads, "find_intersecting_triangles");
+  return detect((workspace ? *workspace : thread_workspace()).scratch(), meshes, options, nullptr);
 }
 
 GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector<std::vector<Vec3>>& after,
                                const GuardOptions& options, GuardWorkspace* workspace) {
   const char* fn = "revert_until_clean";
-  validate_query_options(options.cell_size_mm, options.threads, fn);
   if (after.size() != before.size())
     throw InvalidInput(std::string(fn) + ": " + std::to_string(after.size()) + " meshes after, " +
                        std::to_string(before.size()) + " before");
@@ -613,23 +542,19 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
                          " positions after, " + std::to_string(before[m].positions_lps_mm.size()) + " before");
     current[m] = {before[m].triangles, after[m]};
   }
-  validate_meshes(before, fn);
-  validate_meshes(current, fn);
-  GuardWorkspace local;
-  Scratch& s = (workspace ? *workspace : local).scratch();
+  validate(before, options.cell_size_mm, options.threads, fn);
+  validate(current, options.cell_size_mm, options.threads, fn);
+  Scratch& s = (workspace ? *workspace : thread_workspace()).scratch();
   build_fans(s, current);  // incident triangles of the reverted vertices (each detect rebuilds the same rows in place)
   const auto &first = s.fan_first, &fan = s.fan;
 
-  const IntersectionQueryOptions query{
-      .cell_size_mm = options.cell_size_mm, .threads = options.threads, .self = options.self, .between = options.between};
+  const IntersectionQueryOptions query{options.cell_size_mm, options.threads, options.self, options.between};
   GuardResult result;
   result.reverted.resize(before.size());
   std::vector<std::vector<std::uint8_t>> active(before.size());
-  auto moved = [&](std::size_t m, std::int32_t v) {
-    return after[m][static_cast<std::size_t>(v)] != before[m].positions_lps_mm[static_cast<std::size_t>(v)];
-  };
-  auto any_moved = [&](std::int32_t m, std::int32_t t) {
-    const Tri3& tri = before[static_cast<std::size_t>(m)].triangles[static_cast<std::size_t>(t)];
+  auto moved = [&](std::size_t m, std::size_t v) { return after[m][v] != before[m].positions_lps_mm[v]; };
+  auto any_moved = [&](std::size_t m, std::size_t t) {
+    const Tri3& tri = before[m].triangles[t];
     return moved(m, tri[0]) || moved(m, tri[1]) || moved(m, tri[2]);
   };
   auto revert = [&](std::int32_t mesh, std::int32_t t) {
@@ -649,8 +574,13 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
     ++result.rounds;
     for (const TrianglePair& p : found.pairs)  // all vertices at `before`: the pair intersects in `before`
       if (!any_moved(p.mesh_a, p.tri_a) && !any_moved(p.mesh_b, p.tri_b))
-        throw InternalError(std::string(fn) + ": the configuration before the step is not intersection-free: " +
-                            describe(p) + " with all their vertices at their before positions");
+        throw InternalError(
+            std::string(fn) + ": the configuration before the step is not intersection-free: mesh " +
+            std::to_string(p.mesh_a) + " triangle " + std::to_string(p.tri_a) +
+            (p.mesh_a == p.mesh_b && p.tri_a == p.tri_b
+                 ? " is degenerate"
+                 : " and mesh " + std::to_string(p.mesh_b) + " triangle " + std::to_string(p.tri_b) + " intersect") +
+            " with all their vertices at their before positions");
     for (std::size_t m = 0; m < before.size(); ++m) active[m].assign(before[m].triangles.size(), 0);
     for (const TrianglePair& p : found.pairs) {
       revert(p.mesh_a, p.tri_a);

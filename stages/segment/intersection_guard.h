@@ -17,14 +17,14 @@
 //    intersection. Degenerate triangles are not tested against other meshes (a CGAL precondition violation there).
 // Sharing is by vertex index, which equals CGAL's halfedge adjacency on manifold meshes such as quad-spheres.
 //
-// Candidates come from a uniform hash grid over the triangles' bounding boxes (no all-pairs): each pair whose closed
-// boxes overlap is tested once, in the cell holding the low corner of the boxes' intersection; triangles covering
-// very many cells are tested against all boxes instead. Nearly all candidates of a smooth mesh are neighbours sharing
-// a vertex v; they are settled at once by an exact certificate on v's star: projected along its dominant normal axis,
-// every fan triangle keeps a strict orientation (exact 2-D orientation predicates) and the link winds once around v,
-// so the projections of two fan triangles meet only at v or along their shared edge, and so do the triangles (a
-// failed certificate only means the per-pair tests run). The remaining pairs are settled by statically filtered
-// plane-side tests, and CGAL's do_intersect decides what those leave.
+// Candidates come from a uniform grid (hashed into buckets) over the triangles' bounding boxes, not all pairs: each
+// pair whose closed boxes overlap is tested once, in the cell holding the low corner of the boxes' intersection;
+// triangles covering more than 512 cells are tested against all boxes instead. Nearly all candidates of a smooth mesh
+// are neighbours sharing a vertex v; they are settled at once by an exact certificate on v's star: projected along its
+// dominant normal axis, every fan triangle keeps a strict orientation (exact 2-D orientation predicates) and the link
+// winds once around v, so the projections of two fan triangles meet only at v or along their shared edge, and so do the
+// triangles (a failed certificate only means the per-pair tests run). The remaining pairs are settled by statically
+// filtered plane-side tests, and CGAL's do_intersect decides what those leave.
 #include <array>
 #include <cstdint>
 #include <limits>
@@ -39,7 +39,7 @@ namespace psm {
 //! One closed triangle mesh as views (the caller owns the data).
 struct GuardMesh {
   std::span<const std::array<std::int32_t, 3>> triangles;  //!< #F, indices into positions_lps_mm, 3 distinct each
-  std::span<const Vec3> positions_lps_mm;                   //!< #V, LPS millimetres, finite
+  std::span<const Vec3> positions_lps_mm;                  //!< #V, LPS millimetres, finite
 };
 
 //! An intersecting pair, (mesh_a, tri_a) < (mesh_b, tri_b); equal halves = a degenerate triangle on its own.
@@ -49,10 +49,13 @@ struct TrianglePair {
 };
 
 struct IntersectionQueryOptions {
-  //! Hash-grid cell edge; 0 = automatic: twice the mean edge length of all triangles. Any value gives the same pairs.
+  //! Grid cell edge; 0 = automatic: twice the mean length of the triangles' first edges. Any value gives the same
+  //! pairs (it only changes the cost).
   double cell_size_mm = 0.0;
-  int threads = 0;    //!< workers over blocks of cells; 0 = all cores. The result does not depend on it.
-  bool self = true;   //!< pairs within one mesh (and degenerate triangles)
+  //! Workers (over blocks of vertices, then over interleaved slabs of the grid); 0 = all cores. The result does not
+  //! depend on it.
+  int threads = 0;
+  bool self = true;     //!< pairs within one mesh (and degenerate triangles)
   bool between = true;  //!< pairs of triangles of different meshes
   //! Keep only the first max_pairs pairs of the sorted list (bounds the output; the search itself is not shortened).
   std::size_t max_pairs = std::numeric_limits<std::size_t>::max();
@@ -61,21 +64,22 @@ struct IntersectionQueryOptions {
 struct IntersectionQueryResult {
   std::vector<TrianglePair> pairs;      //!< sorted ascending, no duplicates, at most max_pairs
   bool truncated = false;               //!< more pairs than max_pairs were found
-  std::int64_t candidates_tested = 0;   //!< pairs with overlapping boxes (each decided exactly)
+  std::int64_t candidates_tested = 0;   //!< wanted pairs with overlapping boxes (each decided exactly)
   std::int64_t certified_vertices = 0;  //!< vertices whose star certificate settled their neighbour pairs
   double cell_size_mm = 0.0;            //!< the cell edge used
 };
 
-//! Scratch memory (grid, boxes, stars; a few MB for 50k triangles) kept between calls. Optional: without one each
-//! call allocates its own, and fresh pages are costly (on the 2-core development VM a page fault costs ~30 us, so the
-//! scratch of 4 side-32 spheres would cost more to fault in than the whole search). Not thread-safe: one per caller.
+//! Scratch memory (boxes, grid, stars: ~12 MB for 50k triangles) kept between calls, because fresh pages cost more
+//! than the search (on the 2-core development VM a first-touch page fault took ~30 us: ~100 ms for 10 MB). Calls
+//! without one use a workspace kept per calling thread until the thread ends; pass your own to control that memory.
+//! A workspace must not be used by two calls at once.
 class GuardWorkspace {
  public:
   GuardWorkspace();
   ~GuardWorkspace();
   GuardWorkspace(GuardWorkspace&&) noexcept;
   GuardWorkspace& operator=(GuardWorkspace&&) noexcept;
-  struct Scratch;                          //!< defined in intersection_guard.cpp
+  struct Scratch;                           //!< defined in intersection_guard.cpp
   Scratch& scratch() { return *scratch_; }  //!< for intersection_guard.cpp
 
  private:
@@ -83,7 +87,7 @@ class GuardWorkspace {
 };
 
 //! All intersecting triangle pairs of `meshes` (see the header comment for what intersecting means). Deterministic,
-//! independent of options.threads.
+//! independent of options.threads. `workspace`: scratch to reuse (null = the calling thread's, see GuardWorkspace).
 //! \throw psm::InvalidInput when a triangle index is out of range or repeated within a triangle, a position is not
 //! finite, there are 2^31 triangles or more, cell_size_mm is negative or not finite, or threads < 0.
 IntersectionQueryResult find_intersecting_triangles(const std::vector<GuardMesh>& meshes,
@@ -100,14 +104,15 @@ struct GuardOptions {
 struct GuardResult {
   //! Per mesh, ascending: vertices whose `after` position differed from `before` and was set back to it.
   std::vector<std::vector<std::int32_t>> reverted;
-  int rounds = 0;                           //!< detect-and-revert rounds that found pairs (0: `after` was clean)
+  int rounds = 0;                            //!< detect-and-revert rounds that found pairs (0: `after` was clean)
   std::int64_t pairs_found_first_round = 0;  //!< intersecting pairs of the tentative configuration
-  std::int64_t total_reverted = 0;          //!< sum of reverted sizes
+  std::int64_t total_reverted = 0;           //!< sum of reverted sizes
 };
 
 //! Makes `after` intersection-free by reverting vertices to `before`. Each round finds the intersecting pairs (the
-//! first round everywhere, later rounds only for triangles incident to a vertex reverted in the previous round, which
-//! is exact: nothing else moved) and sets every vertex of both triangles of each pair back to its `before` position.
+//! first round all of them, later rounds those with a triangle incident to a vertex reverted in the previous round,
+//! which is exact: nothing else moved) and sets every vertex of both triangles of each pair back to its `before`
+//! position. Deterministic, independent of options.threads; `workspace` as in find_intersecting_triangles.
 //! Terminates because every round reverts a vertex or throws. `before[m]` gives mesh m's triangles and its positions
 //! at the start of the iteration, which must be clean; its spans must not alias `after`.
 //! \throw psm::InvalidInput as find_intersecting_triangles, or when the number of meshes or of a mesh's positions in

@@ -1,8 +1,9 @@
 // Uniform Laplacian and the least-squares deformation solve. L is stored column-major (rows: vertices, L_ii = -1,
 // L_ij = 1/|N_i|). The normal matrix A = L^T L + w^2 P^T P shares L^T L's sparsity pattern, so solve() copies the
 // values of L^T L into A and adds w^2 on the constrained diagonal entries (their offsets are precomputed). The direct
-// methods refactorise A with the symbolic analysis done once; cg_warm runs a (deflated) Jacobi-preconditioned CG on A
-// from the caller's guess, with the direct solve as its fallback. Everything is sequential, in a fixed order.
+// methods refactorise A with the symbolic analysis done once; cg_warm runs a (deflated) Jacobi-preconditioned CG from
+// the caller's guess, applying A as L^T (L X) + diag(w^2 counts) X, with the direct solve as its fallback. Everything
+// is sequential, in a fixed order.
 #include "stages/segment/laplacian.h"
 
 #include <Eigen/CholmodSupport>
@@ -399,7 +400,10 @@ CgResult conjugate_gradients(const NormalOperator& A, const Eigen::VectorXd& dia
       // value; the 2-norm is at most the D-norm / sqrt(min D). The Ritz value only decreases, so the last one gives a
       // lower estimate: test with it first and evaluate the current one only when that passes.
       estimate[k] = std::sqrt(rz[k]) / (lz.theta * scale);
-      if (estimate[k] <= tolerance_mm) estimate[k] = std::sqrt(rz[k]) / (lz.smallest() * scale);
+      if (estimate[k] <= tolerance_mm) {
+        if (!(lz.smallest() > 0.0) && rz[k] > 0.0) return result;  // T not positive definite: rounding breakdown
+        estimate[k] = std::sqrt(rz[k]) / (lz.theta * scale);
+      }
       if (rz[k] == 0.0 || estimate[k] <= tolerance_mm) active[k] = false;
     }
     if (!(active[0] || active[1] || active[2])) break;

@@ -20,23 +20,28 @@
 // sphere, warm start = the exact solution of the previous system (10 % of the constraint flags flipped, targets moved
 // <= 0.6 mm); err = max |x - x_ldlt| over vertices (mm); patterns: 30/70/95 % of the vertices constrained at random,
 // cap = a contiguous 20 % cap without constraints and 70 % elsewhere:
-//                        r30              r70              r95              cap
-//   side 32 (6144 vertices; construct: ldlt 22 ms, cholmod 6 ms, cg_warm 2 ms)
-//   direct_ldlt          32.3             31.3             31.8             30.7
-//   direct_cholmod       35.1             35.7             53.5             52.9        (err <= 1.1e-9)
-//   cg_warm              6.3 (69 it)      3.1 (32 it)      2.3 (23 it)      15.5 (62 it, deflated)
-//     err                5.7e-6           6.4e-6           1.4e-5           3.3e-7
-//   plain Jacobi-CG      6.2              3.1              2.2              112 (973 it)
-//   side 64 (24576 vertices; construct: ldlt 28 ms, cholmod 25 ms, cg_warm 9 ms)
-//   direct_ldlt          325              325              327              328
-//   direct_cholmod       272              271              273              347         (err <= 1.9e-8)
-//   cg_warm              34.6 (88 it)     16.4 (40 it)     10.4 (24 it)     65.7 (77 it, deflated)
-//     err                6.9e-6           1.0e-5           1.5e-5           5.5e-7
-//   plain Jacobi-CG      35.3             17.5             10.5             1376 (3738 it)
-// So cg_warm is 5-31x faster than the refactorisation (2x and 5x for the cap), and its error stays 7-300x below the
-// 1e-4 mm default (the column 2-norm errors, which the estimate bounds, are 0.05-0.4 of it). Warm-started from the
-// current positions instead it takes ~15 % more iterations. CHOLMOD's supernodal LLT gains nothing here: this
-// machine's BLAS is the reference one and the factors are small (nnz(L) ~ 0.5 M at side 32); kept as an option.
+//                        r30                r70              r95              cap
+//   side 32 (6144 vertices; construct: ldlt 26 ms, cholmod 7 ms, cg_warm 2 ms)
+//   direct_ldlt          36.7               34.4             32.1             33.5
+//   direct_cholmod       42.4               37.6             40.0             54.6        (err <= 1.1e-9)
+//   cg_warm              7.0 (69 it)        3.5 (32 it)      2.4 (23 it)      12.6 (62 it, deflated)
+//     err                5.7e-6             6.4e-6           1.4e-5           3.3e-7
+//   plain Jacobi-CG      6.8                3.2              2.4              89 (973 it)
+//   side 64 (24576 vertices; construct: ldlt 29 ms, cholmod 27 ms, cg_warm 10 ms)
+//   direct_ldlt          381                378              390              424
+//   direct_cholmod       405                351              356              524         (err <= 1.9e-8)
+//   cg_warm              53 (72, deflated)  17.7 (40 it)     11.6 (24 it)     98 (77 it, deflated)
+//     err                1.2e-6             1.0e-5           1.5e-5           5.5e-7
+//   plain Jacobi-CG      36.5 (88 it)       17.7             18.5             1661 (3738 it)
+// So cg_warm is 5-34x faster than the refactorisation (2.7x and 4.3x for the cap), and its error stays 7-300x below
+// the 1e-4 mm default (the column 2-norm errors, which the estimate bounds, are 0.05-0.4 of it). Warm-started from the
+// current positions instead it takes ~15 % more iterations. In the deformation loop itself (the phantom liver of
+// tests/unit/test_segment_stage.cpp: 4 spheres of side 32, 150 iterations, warm start = current positions) the 600
+// solves took 36 iterations on average (max 69; 144 deflated, patches up to 9 hops deep), 4.1 ms each, none fell
+// back; without deflation 79 (max 278), 8.3 ms. The 4-hop threshold is set by that loop (6 left a 103-iteration
+// solve, 0 deflated twice as often for the same total); on r30 at side 64 it costs more than it saves. CHOLMOD's
+// supernodal LLT gains nothing here: this machine's BLAS is the reference one and the factors are small (nnz(L) ~
+// 0.5 M at side 32); kept as an option.
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -87,7 +92,7 @@ struct LaplacianOptions {
   int cg_max_iterations = 300;
   //! cg_warm: deflate (add the aggregation coarse space) when some vertex lies at least this many mesh edges (hops)
   //! from every constrained vertex; >= 0 (0 = always, a huge value = never).
-  int cg_deflation_hops = 6;
+  int cg_deflation_hops = 4;
 };
 
 //! A positional constraint: vertex `vertex` should move to `target_lps_mm`.

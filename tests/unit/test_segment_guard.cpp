@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <chrono>
-#include <ctime>
 #include <cmath>
+#include <ctime>
 #include <iostream>
 #include <random>
 
@@ -26,7 +26,9 @@ struct Mesh {
   GuardMesh view() const { return {tris, pos}; }
 };
 
-Mesh sphere(const QuadSphere& s, const Vec3& centre, double radius) { return {s.triangles, place_sphere(s, centre, radius)}; }
+Mesh sphere(const QuadSphere& s, const Vec3& centre, double radius) {
+  return {s.triangles, place_sphere(s, centre, radius)};
+}
 
 std::vector<GuardMesh> views(const std::vector<Mesh>& ms) {
   std::vector<GuardMesh> v;
@@ -65,8 +67,8 @@ bool cgal_clean(const std::vector<Mesh>& ms) {
 //! Regular octahedron with integer coordinates (exact contacts), outward orientation.
 Mesh octahedron(const Vec3& c) {
   Mesh m;
-  m.pos = {c + Vec3{1, 0, 0}, c + Vec3{-1, 0, 0}, c + Vec3{0, 1, 0}, c + Vec3{0, -1, 0}, c + Vec3{0, 0, 1},
-           c + Vec3{0, 0, -1}};
+  m.pos = {c + Vec3{1, 0, 0},  c + Vec3{-1, 0, 0}, c + Vec3{0, 1, 0},
+           c + Vec3{0, -1, 0}, c + Vec3{0, 0, 1},  c + Vec3{0, 0, -1}};
   m.tris = {{0, 2, 4}, {2, 1, 4}, {1, 3, 4}, {3, 0, 4}, {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
   return m;
 }
@@ -84,7 +86,7 @@ TEST_CASE("guard: clean spheres, disjoint spheres and nested spheres have no pai
     const IntersectionQueryResult r = find_intersecting_triangles({m.view()});
     CHECK(r.pairs.empty());
     CHECK(r.candidates_tested > 0);
-    if (side <= 5) CHECK_FALSE(test::cgal_self_intersects(m.pos, m.tris));
+    CHECK_FALSE(test::cgal_self_intersects(m.pos, m.tris));
   }
   const QuadSphere s = make_quad_sphere(8);
   const std::vector<Mesh> apart = {sphere(s, {0, 0, 0}, 10), sphere(s, {20.5, 0, 0}, 10), sphere(s, {0, 21, 0}, 10)};
@@ -133,6 +135,15 @@ TEST_CASE("guard: fold-overs, on a sphere and exactly coplanar", "[guard]") {
   const auto ps = find({m});
   CHECK(!ps.empty());
   CHECK(self_pairs(ps, 0) == test::cgal_self_intersecting_pairs(m.pos, m.tris));
+  // Pushed inward through the plane of its neighbours: a dent, not an intersection, even past the centre (-0.5); only
+  // beyond the far side (-1.3) do its triangles cross the mesh.
+  for (double depth : {0.8, 0.3, -0.5, -1.3}) {
+    Mesh dent = sphere(s, {0, 0, 0}, 10);
+    dent.pos[v] = depth * dent.pos[v];
+    const auto dp = find({dent});
+    CHECK(dp.empty() == (depth > -1));
+    CHECK(self_pairs(dp, 0) == test::cgal_self_intersecting_pairs(dent.pos, dent.tris));
+  }
   // Two triangles sharing the edge 0-1 in the plane z = 0: opposite vertices on the same side = fold-over.
   const std::vector<Vec3> flat = {{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {2, 1, 0}};
   const Triangles two = {{0, 1, 2}, {1, 0, 3}};
@@ -153,12 +164,12 @@ TEST_CASE("guard: triangles sharing one vertex and touching contacts count as CG
     bool meet;
   };
   const std::vector<Case> cases = {
-      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {0, 0, 4}, {-4, 0, 4}}, false},   // only the shared vertex
-      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {1, 1, 0}, {1, 1, 4}}, true},     // edge 3-4 touches the first triangle
-      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {1, 1, -2}, {1, 1, 4}}, true},    // edge 3-4 pierces it
-      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {1, 1, 0}, {3, -1, 0}}, true},    // coplanar overlap
+      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {0, 0, 4}, {-4, 0, 4}}, false},    // only the shared vertex
+      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {1, 1, 0}, {1, 1, 4}}, true},      // edge 3-4 touches the first triangle
+      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {1, 1, -2}, {1, 1, 4}}, true},     // edge 3-4 pierces it
+      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {1, 1, 0}, {3, -1, 0}}, true},     // coplanar overlap
       {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {-1, -1, 0}, {-3, 1, 0}}, false},  // coplanar, opposite side
-      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {2, 0, 0}, {2, -3, 0}}, true},    // coplanar, touching along edge 0-1
+      {{{0, 0, 0}, {4, 0, 0}, {0, 4, 0}, {2, 0, 0}, {2, -3, 0}}, true},     // coplanar, touching along edge 0-1
   };
   for (const Case& c : cases) {
     const Mesh m{{{0, 1, 2}, {0, 3, 4}}, c.pos};
@@ -170,14 +181,29 @@ TEST_CASE("guard: triangles sharing one vertex and touching contacts count as CG
   CHECK(find({point}) == std::vector<TrianglePair>{{0, 0, 0, 1}});
   CHECK(test::cgal_self_intersects(point.pos, point.tris));
   // Two meshes touching at a vertex, along an edge, face to face; apart by a hair; overlapping.
-  for (const Vec3& c : {Vec3{2, 0, 0}, Vec3{1, 1, 0}, Vec3{0.5, 0.5, 1}, Vec3{2 + 1e-9, 0, 0},
-                        Vec3{1.5, 0.1, 0}}) {
+  for (const Vec3& c : {Vec3{2, 0, 0}, Vec3{1, 1, 0}, Vec3{0.5, 0.5, 1}, Vec3{2 + 1e-9, 0, 0}, Vec3{1.5, 0.1, 0}}) {
     const std::vector<Mesh> ms = {octahedron({0, 0, 0}), octahedron(c)};
     const auto ps = find(ms);
     CHECK(!ps.empty() == test::cgal_meshes_intersect(ms[0].pos, ms[0].tris, ms[1].pos, ms[1].tris));
-    CHECK(between_pairs(ps, 0, 1) == test::cgal_intersecting_pairs_between(ms[0].pos, ms[0].tris, ms[1].pos, ms[1].tris));
+    CHECK(between_pairs(ps, 0, 1) ==
+          test::cgal_intersecting_pairs_between(ms[0].pos, ms[0].tris, ms[1].pos, ms[1].tris));
   }
   CHECK(!find({octahedron({0, 0, 0}), octahedron({2, 0, 0})}).empty());
+}
+
+TEST_CASE("guard: huge triangles (far vertices, beyond the float range) are tested against every box", "[guard]") {
+  const QuadSphere s = make_quad_sphere(6);
+  for (double far : {1e4, 3e6, 1e39}) {
+    std::vector<Mesh> ms = {sphere(s, {0, 0, 0}, 10), sphere(s, {25, 0, 0}, 10)};
+    ms[0].pos[30] = Vec3{far, 0.5, -0.25};  // slivers through mesh 1
+    ms[1].pos[7] = Vec3{-far, 0.1, 0.2};    // and through mesh 0
+    const auto ps = find(ms);
+    for (std::int32_t m = 0; m < 2; ++m)
+      CHECK(self_pairs(ps, m) == test::cgal_self_intersecting_pairs(ms[m].pos, ms[m].tris));
+    CHECK(between_pairs(ps, 0, 1) ==
+          test::cgal_intersecting_pairs_between(ms[0].pos, ms[0].tris, ms[1].pos, ms[1].tris));
+    CHECK(!ps.empty());
+  }
 }
 
 TEST_CASE("guard: degenerate triangles are reported on their own, like CGAL's self_intersections", "[guard]") {
@@ -196,7 +222,7 @@ TEST_CASE("guard: random perturbations of small spheres, verdicts and pairs equa
     const QuadSphere s = make_quad_sphere(4 + seed % 5);
     std::vector<Mesh> ms = {sphere(s, {0, 0, 0}, 10), sphere(s, {20.5 + 2 * U(rng), U(rng), U(rng)}, 10)};
     const double jitter = 0.3 + 0.1 * (seed % 10);  // mm, every vertex
-    const double kick = 2.0 + 0.5 * (seed % 12);     // mm, a few vertices
+    const double kick = 2.0 + 0.5 * (seed % 12);    // mm, a few vertices
     for (Mesh& m : ms) {
       for (Vec3& p : m.pos) p = p + jitter * Vec3{U(rng), U(rng), U(rng)};
       for (int k = 0; k < 3; ++k) {
@@ -264,7 +290,7 @@ TEST_CASE("guard: revert_until_clean ends clean by CGAL and reverts few vertices
     for (const Mesh& m : before) {
       after.push_back(m.pos);
       for (Vec3& p : after.back()) p = p + 0.4 * Vec3{U(rng), U(rng), U(rng)};  // a small step everywhere
-      for (int k = 0; k < 4; ++k) {  // and a few wild ones
+      for (int k = 0; k < 4; ++k) {                                             // and a few wild ones
         Vec3& p = after.back()[rng() % after.back().size()];
         p = p + 12.0 * Vec3{U(rng), U(rng), U(rng)};
       }
@@ -285,7 +311,6 @@ TEST_CASE("guard: revert_until_clean ends clean by CGAL and reverts few vertices
     }
     REQUIRE(cgal_clean(result));
     REQUIRE(find(result).empty());
-    std::cout << "[guard] revert fixture " << seed << ": " << r.pairs_found_first_round << " pairs, " << r.total_reverted << " reverted, " << r.rounds << " rounds\n";
     total += r.total_reverted;
     rounds += r.rounds;
     // Running it again on the clean result changes nothing.
@@ -296,6 +321,51 @@ TEST_CASE("guard: revert_until_clean ends clean by CGAL and reverts few vertices
   std::cout << "[guard] revert: " << total << " of " << vertices << " vertices reverted in " << rounds
             << " rounds over 12 fixtures\n";
   CHECK(total < vertices / 10);
+}
+
+TEST_CASE("guard: a mesh moved into its neighbour is reverted over several rounds, the same for any thread count",
+          "[guard]") {
+  const QuadSphere s = make_quad_sphere(8);
+  const std::vector<Mesh> before = {sphere(s, {0, 0, 0}, 10), sphere(s, {20.5, 0.2, -0.1}, 10)};
+  std::vector<std::vector<Vec3>> tentative = {before[0].pos, before[1].pos};
+  for (Vec3& p : tentative[1]) p = p + Vec3{-4, 0.3, 0};  // 3.5 mm deep into mesh 0
+  GuardWorkspace workspace;
+  std::vector<std::vector<Vec3>> after1 = tentative, after2 = tentative;
+  const GuardResult r1 = revert_until_clean(views(before), after1, {.threads = 1});
+  const GuardResult r2 = revert_until_clean(views(before), after2, {.threads = 2}, &workspace);
+  CHECK(r1.rounds >= 2);
+  CHECK(r1.reverted == r2.reverted);
+  CHECK(r1.rounds == r2.rounds);
+  CHECK(after1 == after2);
+  CHECK(r1.reverted[0].empty());  // mesh 0 did not move
+  std::vector<Mesh> result = before;
+  result[1].pos = after1[1];
+  CHECK(cgal_clean(result));
+  std::cout << "[guard] moved into the neighbour: " << r1.pairs_found_first_round << " pairs first, " << r1.rounds
+            << " rounds, " << r1.total_reverted << " of " << before[1].pos.size() << " vertices reverted\n";
+}
+
+TEST_CASE("guard: a reused workspace gives what a fresh one gives", "[guard]") {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> U(-1, 1);
+  GuardWorkspace reused;
+  for (int round = 0; round < 6; ++round) {
+    const QuadSphere s = make_quad_sphere(4 + 3 * (round % 3));
+    std::vector<Mesh> ms;
+    for (int m = 0; m <= (round * 7) % 4; ++m) {
+      ms.push_back(sphere(s, {17.0 * m, U(rng), U(rng)}, 10));
+      for (Vec3& p : ms.back().pos) p = p + 0.5 * Vec3{U(rng), U(rng), U(rng)};
+    }
+    const IntersectionQueryOptions o{.threads = 1 + round % 2, .self = round != 4, .between = round != 5};
+    GuardWorkspace fresh;
+    const IntersectionQueryResult a = find_intersecting_triangles(views(ms), o, &fresh);
+    const IntersectionQueryResult b = find_intersecting_triangles(views(ms), o, &reused);
+    const IntersectionQueryResult c = find_intersecting_triangles(views(ms), o);  // the calling thread's workspace
+    CHECK(b.pairs == a.pairs);
+    CHECK(c.pairs == a.pairs);
+    CHECK(b.candidates_tested == a.candidates_tested);
+    CHECK(b.certified_vertices == a.certified_vertices);
+  }
 }
 
 TEST_CASE("guard: revert_until_clean throws InternalError when before is not clean", "[guard]") {
@@ -351,21 +421,26 @@ TEST_CASE("guard: timing, 4 side-32 spheres", "[guard_bench][.bench]") {
     }
     return std::pair{best, cpu_of_best};
   };
-  GuardWorkspace workspace;
-  for (int t : {1, 2}) {
-    for (bool reuse : {false, true}) {
-      IntersectionQueryResult r;
-      const auto [wall, cpu] = time_ms([&] {
-        r = find_intersecting_triangles(views(ms), {.threads = t}, reuse ? &workspace : nullptr);
-      });
-      std::cout << "[guard] timing: 4 x " << s.triangles.size() << " triangles, clean, threads " << t
-                << (reuse ? ", reused workspace: " : ", fresh workspace: ") << wall << " ms wall (best of 40), "
-                << cpu << " ms cpu; " << r.candidates_tested << " candidate pairs, " << r.certified_vertices
-                << " certified stars, cell " << r.cell_size_mm << " mm\n";
-    }
-  }
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> U(-1, 1);
+  std::vector<Mesh> jittered = ms;  // no exact symmetries left (the clean spheres have exactly coplanar quadruples)
+  for (Mesh& m : jittered)
+    for (Vec3& p : m.pos) p = p + 0.02 * Vec3{U(rng), U(rng), U(rng)};
+  GuardWorkspace workspace;
+  for (const auto* fixture : {&ms, &jittered})
+    for (int t : {1, 2})
+      for (bool reuse : {false, true}) {
+        IntersectionQueryResult r;
+        const auto [wall, cpu] = time_ms([&] {
+          GuardWorkspace fresh;
+          r = find_intersecting_triangles(views(*fixture), {.threads = t}, reuse ? &workspace : &fresh);
+        });
+        std::cout << "[guard] timing: 4 x " << s.triangles.size()
+                  << (fixture == &ms ? " triangles, spheres, threads " : " triangles, jittered 0.02 mm, threads ") << t
+                  << (reuse ? ", reused workspace: " : ", fresh workspace: ") << wall << " ms wall (best of 40), "
+                  << cpu << " ms cpu; " << r.pairs.size() << " pairs, " << r.candidates_tested << " candidates, "
+                  << r.certified_vertices << " certified stars, cell " << r.cell_size_mm << " mm\n";
+      }
   std::vector<std::vector<Vec3>> tentative;
   for (const Mesh& m : ms) {
     tentative.push_back(m.pos);

@@ -439,6 +439,27 @@ SolverCase solver_case(const QuadSphere& s, const std::string& kind) {
   return c;
 }
 
+//! Hops (mesh edges) from the farthest vertex to its nearest constrained vertex.
+int hops_to_constraints(const QuadSphere& s, const std::vector<Constraint>& C) {
+  std::vector<int> hop(s.neighbours.size(), -1);
+  std::vector<std::int32_t> queue;
+  for (const Constraint& c : C)
+    if (hop[c.vertex] < 0) {
+      hop[c.vertex] = 0;
+      queue.push_back(c.vertex);
+    }
+  int farthest = 0;
+  for (std::size_t h = 0; h < queue.size(); ++h) {
+    farthest = hop[queue[h]];
+    for (std::int32_t j : s.neighbours[queue[h]])
+      if (hop[j] < 0) {
+        hop[j] = farthest + 1;
+        queue.push_back(j);
+      }
+  }
+  return farthest;
+}
+
 //! Max over the x, y, z columns of the 2-norm error (what cg_tolerance_mm is about), mm.
 double column_error(const std::vector<Vec3>& X, const std::vector<Vec3>& ref) {
   double worst = 0;
@@ -481,9 +502,10 @@ TEST_CASE("laplacian solve: every method agrees with the direct solve within its
             CHECK(r.cg_error_estimate_mm <= tol);
             CHECK(column_error(X, reference) <= r.cg_error_estimate_mm);
             CHECK(max_dist(X, reference) <= std::sqrt(3.0) * tol);
-            // The coarse space switches on where some vertex is >= 6 hops from every constraint: the cap (radius
-            // ~53 degrees, 7 cells at side 12), never the random patterns.
-            CHECK(r.deflated == (kind == "cap" && side >= 12));
+            // The coarse space switches on only where some vertex is >= 4 hops (cg_deflation_hops) from every
+            // constraint, and surely in the cap (radius ~53 degrees, 7 cells deep at side 12).
+            if (hops_to_constraints(s, c.current) < 4) CHECK_FALSE(r.deflated);
+            if (kind == "cap" && side >= 12) CHECK(r.deflated);
           }
         }
       }
@@ -581,7 +603,7 @@ TEST_CASE("laplacian solve: bad warm starts and options are InvalidInput; singul
 
 TEST_CASE("laplacian solve: CG with and without deflation on a disconnected mesh", "[segment]") {
   // Two spheres in one solver (two components, the second's targets 80 mm from the guess): the coarse space always
-  // (cg_deflation_hops = 0), where needed (6: the cap is 7 hops deep at side 12) and never.
+  // (cg_deflation_hops = 0), when some vertex is 6 hops deep (the cap is 7 hops deep at side 12) and never.
   const QuadSphere s = make_quad_sphere(12);
   const SolverCase c = solver_case(s, "cap");
   std::vector<std::vector<std::int32_t>> two;
