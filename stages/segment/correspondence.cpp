@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <thread>
 
@@ -57,6 +58,40 @@ RayHit search_along_normal(const FeatureModel& model, const Volume& volume, cons
   const long persist = options.persist_voxels > 0.0
                            ? std::max(1L, static_cast<long>(std::ceil(options.persist_voxels * g.min_spacing_mm() / step - 1e-9)))
                            : 0;
+  // Step-edge evidence (CorrespondenceOptions::step_edge_sigmas): block means of W samples behind / ahead of s.
+  const bool step_edge = options.step_edge_sigmas > 0.0 && model.organ_sigma > 0.0;
+  const long W = step_edge ? std::max(1L, static_cast<long>(std::lround(options.step_edge_voxels * g.min_spacing_mm() / step)))
+                           : 0;
+  const double ref = step_edge ? organ_reference_intensity(model) : 0.0;
+  const double bright_hi = step_edge ? organ_intensity_range(model).hi : 0.0;
+  const double min_rise = options.step_edge_sigmas * (model.step_noise > 0.0 ? model.step_noise : model.organ_sigma);
+  std::vector<double> profile;  // profile[q + W] = value at sample q (q >= -W); NaN = not sampled yet / outside
+  auto value_at = [&](long q) {
+    const auto k = static_cast<std::size_t>(q + W);
+    if (k >= profile.size()) profile.resize(k + 1 + static_cast<std::size_t>(2 * W), std::numeric_limits<double>::quiet_NaN());
+    if (std::isnan(profile[k])) {
+      const Vec3 p = at(static_cast<double>(q) * step);
+      profile[k] = g.contains_index(p) ? sample_trilinear(volume, p) : std::numeric_limits<double>::infinity();
+    }
+    return profile[k];
+  };
+  // Mean |value - ref| of samples [a, a + W); +inf when a sample is outside the volume or brighter than the organ.
+  auto block_departure = [&](long a) {
+    double sum = 0.0;
+    for (long q = a; q < a + W; ++q) {
+      const double v = value_at(q);
+      if (!std::isfinite(v) || v > bright_hi) return std::numeric_limits<double>::infinity();
+      sum += v;
+    }
+    return std::abs(sum / static_cast<double>(W) - ref);
+  };
+  auto steps_up_at = [&](long s) {
+    const double behind = block_departure(s - W);
+    if (!std::isfinite(behind)) return false;
+    const double a1 = block_departure(s), a2 = block_departure(s + W);
+    return std::isfinite(a1) && std::isfinite(a2) && a1 - behind >= min_rise && a2 - behind >= min_rise;
+  };
+
   long first = 1;
   if (is_feature_index(model, volume, o)) {
     // A vertex already inside a passable bright run (it was sent past a vessel) searches on beyond it.
@@ -73,6 +108,13 @@ RayHit search_along_normal(const FeatureModel& model, const Volume& volume, cons
   for (long s = first; s <= n_steps; ++s) {
     const double t = std::min(max_length_mm, static_cast<double>(s) * step);
     if (!is_feature_index(model, volume, at(t))) {
+      if (step_edge && steps_up_at(s)) {  // the step begins between samples s - 1 and s; placed as a window exit
+        hit.target_lps = origin_lps + std::max(0.0, (static_cast<double>(s) - 0.5) * step) * unit_normal;
+        if (options.edge_refine_voxels > 0.0) hit.target_lps = refine_edge(model, volume, hit.target_lps, unit_normal, options);
+        hit.distance_mm = norm(hit.target_lps - origin_lps);
+        hit.outcome = RayOutcome::Feature;
+        return hit;
+      }
       t_prev = t;
       continue;
     }
@@ -112,6 +154,50 @@ RayHit search_along_normal(const FeatureModel& model, const Volume& volume, cons
     return hit;
   }
   return hit;  // solitary
+}
+
+double measure_step_noise(const FeatureModel& model, const Volume& volume, const CorrespondenceOptions& options) {
+  const Grid& g = volume.grid;
+  const double step = options.step_mm > 0.0 ? options.step_mm : 0.5 * g.min_spacing_mm();
+  const long W = std::max(1L, static_cast<long>(std::lround(options.step_edge_voxels * g.min_spacing_mm() / step)));
+  const double R = model.sphere_radius_mm;
+  std::vector<double> diffs;
+  constexpr int kDirections = 64;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (const SeedSphereStats& seed : model.seeds)
+    for (int d = 0; d < kDirections; ++d) {
+      const double z = 1.0 - 2.0 * (d + 0.5) / kDirections, rxy = std::sqrt(1.0 - z * z);
+      const Vec3 dir{rxy * std::cos(golden * d), rxy * std::sin(golden * d), z};
+      // samples at t = (q + 0.5) * step for q in [-n, n), all within the sphere
+      const long n = static_cast<long>(std::floor(R / step - 0.5));
+      if (n < W) continue;
+      std::vector<double> v;
+      bool inside = true;
+      for (long q = -n; q < n && inside; ++q) {
+        const Vec3 p = g.lps_to_index(seed.centre_lps + ((static_cast<double>(q) + 0.5) * step) * dir);
+        inside = g.contains_index(p);
+        if (inside) v.push_back(sample_trilinear(volume, p));
+      }
+      if (!inside) continue;
+      // non-overlapping pairs of adjacent blocks, so the differences are nearly independent
+      for (std::size_t a = 0; a + 2 * static_cast<std::size_t>(W) <= v.size(); a += 2 * static_cast<std::size_t>(W)) {
+        double behind = 0.0, ahead = 0.0;
+        for (long q = 0; q < W; ++q) {
+          behind += v[a + static_cast<std::size_t>(q)];
+          ahead += v[a + static_cast<std::size_t>(W + q)];
+        }
+        diffs.push_back((ahead - behind) / static_cast<double>(W));
+      }
+    }
+  if (diffs.size() < 16) return 0.0;
+  std::sort(diffs.begin(), diffs.end());
+  auto pct = [&](double p) {
+    const double x = p * static_cast<double>(diffs.size() - 1);
+    const auto i = static_cast<std::size_t>(x);
+    const double f = x - static_cast<double>(i);
+    return i + 1 < diffs.size() ? diffs[i] * (1 - f) + diffs[i + 1] * f : diffs[i];
+  };
+  return (pct(0.75) - pct(0.25)) / 1.349;
 }
 
 Vec3 refine_edge(const FeatureModel& model, const Volume& volume, const Vec3& inside_lps, const Vec3& unit_dir,

@@ -45,6 +45,12 @@ std::vector<RayHit> search_all(const FeatureModel& model, const Volume& volume, 
                                const std::vector<Vec3>& unit_normals, double max_length_mm,
                                const CorrespondenceOptions& options);
 
+//! The noise of the step-edge test inside the organ (FeatureModel::step_noise): along 64 fixed directions from each
+//! seed centre, the differences between the mean of step_edge_voxels of samples ahead of a point and of the block
+//! behind it, at every point whose blocks stay inside the seed sphere (model.sphere_radius_mm); returns their
+//! interquartile range / 1.349 (0 when fewer than 16 differences fit). Deterministic.
+double measure_step_noise(const FeatureModel& model, const Volume& volume, const CorrespondenceOptions& options);
+
 //! Search length of iteration `iteration` (0-based), in mm; see SearchScheduleOptions. \throw psm::InvalidInput when
 //! iteration < 0.
 double search_length_mm(const Grid& grid, int iteration, const SearchScheduleOptions& options);

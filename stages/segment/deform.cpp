@@ -76,6 +76,7 @@ struct MeshRun {
   std::vector<std::uint8_t> is_static;
   std::vector<Vec3> static_position;
   std::vector<VertexLabel> labels;
+  std::vector<std::int32_t> guard_strikes;  //!< consecutive iterations the between-mesh guard set the vertex back
   std::optional<LaplacianSolver> solver;
   // outputs of the current iteration
   std::vector<Vec3> next;
@@ -89,6 +90,8 @@ void validate_options(const DeformOptions& o) {
                                                               std::to_string(it.alpha));
   if (it.max_iterations < 1) throw ConfigError("deform: max_iterations must be >= 1");
   if (it.convergence_window < 1) throw ConfigError("deform: convergence_window must be >= 1");
+  if (it.guard_static_after < 0)
+    throw ConfigError("deform: guard_static_after must be >= 0, got " + std::to_string(it.guard_static_after));
   if (!(it.intermesh_tau >= -1.0 && it.intermesh_tau <= 0.0))
     throw ConfigError("deform: intermesh_tau must be in [-1, 0], got " + std::to_string(it.intermesh_tau));
   if (!(o.sphere.radius_min_mm > 0.0 && o.sphere.radius_min_mm <= o.sphere.radius_max_mm))
@@ -348,6 +351,8 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
       }
     if (centres.empty()) throw InvalidSeeds("deform: organ " + std::to_string(o) + " has no seed");
     result.feature_models.push_back(fit_feature_model(volume, centres, r, options.features));
+    if (options.search.step_edge_sigmas > 0.0)
+      result.feature_models.back().step_noise = measure_step_noise(result.feature_models.back(), volume, options.search);
   }
 
   std::vector<MeshRun> runs(seeds.size());
@@ -358,6 +363,7 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     r.positions = place_sphere(sphere, seeds[m].centre_lps_mm, radii[m]);
     r.is_static.assign(r.positions.size(), 0);
     r.static_position.assign(r.positions.size(), Vec3{0, 0, 0});
+    r.guard_strikes.assign(r.positions.size(), 0);
     r.labels.assign(r.positions.size(), VertexLabel::Free);
     r.solver.emplace(sphere.neighbours, options.laplacian);
   }
@@ -427,7 +433,9 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     }
     const auto t2 = Clock::now();
 
-    // 8. the guard: no triangle pair may intersect after the iteration.
+    // 8. the guard: no triangle pair may intersect after the iteration. With guard_static_after, a first pass
+    // between meshes only counts the iterations in a row each vertex was set back; at guard_static_after it becomes
+    // a static contact vertex (at its clean position).
     {
       std::vector<GuardMesh> before(runs.size());
       std::vector<std::vector<Vec3>> after(runs.size());
@@ -435,8 +443,28 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
         before[m] = {sphere.triangles, runs[m].positions};
         after[m] = std::move(runs[m].next);
       }
+      if (runs.size() > 1 && options.iteration.guard_static_after > 0) {
+        GuardOptions between_only = guard_options;
+        between_only.self = false;
+        const GuardResult contact = revert_until_clean(before, after, between_only, &guard_workspace);
+        for (std::size_t m = 0; m < runs.size(); ++m) {
+          std::vector<std::int32_t>& strikes = runs[m].guard_strikes;
+          std::vector<std::int32_t> previous(strikes.size(), 0);
+          previous.swap(strikes);  // strikes = 0 except for the vertices set back now
+          for (const std::int32_t v : contact.reverted[m]) {
+            const auto i = static_cast<std::size_t>(v);
+            strikes[i] = previous[i] + 1;
+            if (runs[m].is_static[i] || strikes[i] < options.iteration.guard_static_after) continue;
+            runs[m].is_static[i] = 1;
+            runs[m].static_position[i] = runs[m].positions[i];
+            runs[m].labels[i] = VertexLabel::Static;
+            ++rec.guard_static;
+          }
+        }
+        rec.guard_reverted += contact.total_reverted;
+      }
       const GuardResult gr = revert_until_clean(before, after, guard_options, &guard_workspace);
-      rec.guard_reverted = gr.total_reverted;
+      rec.guard_reverted += gr.total_reverted;
       rec.guard_rounds = gr.rounds;
       for (std::size_t m = 0; m < runs.size(); ++m) runs[m].next = std::move(after[m]);
     }

@@ -59,6 +59,13 @@ struct IterationOptions {
   //! false = the thesis (solitary vertices follow their Laplacian coordinates).
   bool inflate_solitary = true;
   double intermesh_tau = 0.0;  //!< inter-mesh crossing threshold in [-1, 0]
+  //! psmesh addition: a vertex the intersection guard sets back in this many consecutive iterations because its
+  //! triangles would meet another mesh's (a contact the vertex-based inter-mesh test of step 7 misses, e.g. an edge
+  //! crossing between vertices) becomes static there, as step 7's do. 0 = never: such vertices are set back and
+  //! proposed again every iteration (on the phantom liver the guard then set back 3-7 thousand of 24576 vertices per
+  //! iteration and the loop ran into max_iterations). 1 freezes contacts at once, which keeps meshes from sliding
+  //! along each other into corners (Dice -0.01 to -0.015 on the L-shape and touching-balls fixtures).
+  int guard_static_after = 3;
   int threads = 0;             //!< 0 = all cores; results do not depend on it
 
   std::vector<Param> params() {
@@ -75,6 +82,9 @@ struct IterationOptions {
             flag("inflate_solitary", inflate_solitary,
                  "vertices with no feature within the search length aim outward by the step limit"),
             real("intermesh_tau", intermesh_tau, -1.0, 0.0, "", "inter-mesh crossing threshold (direction cosine)"),
+            integer("guard_static_after", guard_static_after, 0, 100000, "iterations",
+                    "a vertex the guard sets back this many iterations in a row for touching another mesh becomes "
+                    "static; 0 = never"),
             integer("threads", threads, 0, 1024, "", "worker threads; 0 = all cores")};
   }
 };
@@ -94,7 +104,7 @@ struct DeformOptions {
 
 //! Which feature predicates the segment stage uses. Auto picks the modality's documented default (one for CT, one for
 //! MR: see feature_options_for in segment_stage.h); Thesis is the min/max window alone and also turns off the two
-//! search additions (search.skip_bright_mm = 0, search.persist_voxels = 0, search.edge_refine_voxels = 0,
+//! search additions (search.skip_bright_mm = 0, search.persist_voxels = 0, search.edge_refine_voxels = 0, search.step_edge_sigmas = 0,
 //! iteration.inflate_solitary = false); Custom uses segment.features.*
 //! exactly as configured.
 enum class FeatureProfile { Auto, Thesis, Custom };

@@ -246,6 +246,7 @@ FeatureModel fit_feature_model(const Volume& volume, const std::vector<Vec3>& se
   const double p_lo = percentile_sorted(sorted, options.percentile_lo);
   const double p_hi = percentile_sorted(sorted, options.percentile_hi);
   model.in_sphere_spread = p_hi - p_lo;
+  model.organ_sigma = (percentile_sorted(sorted, 75.0) - percentile_sorted(sorted, 25.0)) / 1.349;
   const double margin = options.percentile_margin_rel * model.in_sphere_spread;
   model.percentile = {p_lo - margin, p_hi + margin};
   model.gradient_threshold_per_mm =
@@ -391,6 +392,8 @@ nlohmann::json to_json(const FeatureModel& model) {
   j["window"] = {model.window.lo, model.window.hi};
   j["percentile_window"] = {model.percentile.lo, model.percentile.hi};
   j["in_sphere_spread"] = model.in_sphere_spread;
+  j["organ_sigma"] = model.organ_sigma;
+  j["step_noise"] = model.step_noise;
   j["gradient_threshold_per_mm"] = model.gradient_threshold_per_mm;
   j["seeds"] = nlohmann::json::array();
   for (const auto& s : model.seeds)

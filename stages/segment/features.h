@@ -54,6 +54,11 @@ struct FeatureModel {
   IntensityWindow window;          //!< thesis min/max, union over the spheres
   IntensityWindow percentile;      //!< widened percentile window of the pooled in-sphere voxels
   double in_sphere_spread = 0.0;   //!< p_hi - p_lo of the pooled in-sphere voxels
+  double organ_sigma = 0.0;        //!< robust in-sphere standard deviation: interquartile range / 1.349
+  //! Noise of the step-edge test's statistic inside the organ: the robust standard deviation of (mean of a block ahead
+  //! - mean of the block behind) along rays in the seed spheres (see measure_step_noise in correspondence.h); 0 = not
+  //! measured (the test then uses organ_sigma).
+  double step_noise = 0.0;
   double gradient_threshold_per_mm = 0.0;
   GmmFit gmm;                      //!< empty unless Gmm is enabled
   std::vector<int> gmm_organ;      //!< indices into gmm.components forming the organ class

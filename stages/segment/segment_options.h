@@ -96,6 +96,15 @@ struct CorrespondenceOptions {
   //! most different value within edge_refine_voxels beyond the hit (see refine_edge). 0 = off (the thesis).
   double edge_refine_voxels = 2.0;
   double resume_mm = 3.0;
+  //! psmesh addition: edge evidence along the ray for boundaries the intensity window cannot see (a neighbour whose
+  //! intensity differs from the organ's by a few noise levels, e.g. liver against body-wall muscle). At every
+  //! non-feature sample the mean of the step_edge_voxels behind it and of the step_edge_voxels ahead of it (twice,
+  //! for two consecutive blocks ahead) are compared with the organ's mean intensity; when both blocks ahead lie
+  //! farther from it than the block behind by at least step_edge_sigmas robust in-sphere standard deviations
+  //! (FeatureModel::organ_sigma), the ray stops between the blocks. Blocks holding a sample brighter than the organ's
+  //! upper bound (a vessel: left to bright-run skipping) do not count. 0 = off (the thesis).
+  double step_edge_sigmas = 3.0;
+  double step_edge_voxels = 2.0;
   //! Worker threads of search_all; 0 = std::thread::hardware_concurrency(). Results do not depend on it.
   int threads = 0;
 
@@ -110,7 +119,11 @@ struct CorrespondenceOptions {
             real("edge_refine_voxels", edge_refine_voxels, 0.0, 20.0, "voxels",
                  "move hits to the half-way crossing of the edge profile within this far; 0 = off"),
             real("resume_mm", resume_mm, 0.0, 1000.0, "mm",
-                 "non-feature length needed after a bright run for the ray to pass it")};
+                 "non-feature length needed after a bright run for the ray to pass it"),
+            real("step_edge_sigmas", step_edge_sigmas, 0.0, 100.0, "",
+                 "rays stop at an intensity step away from the organ mean of this many organ sigmas; 0 = off"),
+            real("step_edge_voxels", step_edge_voxels, 0.25, 20.0, "voxels",
+                 "length of each block averaged by the step-edge test")};
   }
 };
 

@@ -44,6 +44,7 @@ nlohmann::json history_json(const DeformResult& r) {
                  {"border_hits", it.border_hits},
                  {"newly_static", it.newly_static},
                  {"guard_reverted", it.guard_reverted},
+                 {"guard_static", it.guard_static},
                  {"guard_rounds", it.guard_rounds},
                  {"wall_s", it.wall_s},
                  {"mesh_steps_s", it.mesh_steps_s},
@@ -100,6 +101,7 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
     options.search.skip_bright_mm = 0.0;
     options.search.persist_voxels = 0.0;
     options.search.edge_refine_voxels = 0.0;
+    options.search.step_edge_sigmas = 0.0;
     options.iteration.inflate_solitary = false;
   }
 

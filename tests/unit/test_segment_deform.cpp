@@ -197,8 +197,15 @@ TEST_CASE("deform: feature ablation on the synthetic fixtures (prints)", "[defor
       {"thesis window", [](DeformOptions& o) {
          o.features = feature_options_for(FeatureProfile::Thesis, Modality::Unknown, o.features);
          o.search.skip_bright_mm = o.search.persist_voxels = o.search.edge_refine_voxels = 0;
+         o.search.step_edge_sigmas = 0;
          o.iteration.inflate_solitary = false;
        }},
+      {"defaults", [](DeformOptions&) {}},
+      {"no step edge", [](DeformOptions& o) { o.search.step_edge_sigmas = 0; }},
+      {"step edge 2.5", [](DeformOptions& o) { o.search.step_edge_sigmas = 2.5; }},
+      {"guard static never", [](DeformOptions& o) { o.iteration.guard_static_after = 0; }},
+      {"guard static at once", [](DeformOptions& o) { o.iteration.guard_static_after = 1; }},
+      {"percentile m0", [](DeformOptions& o) { o.features.percentile_margin_rel = 0.0; }},
       {"percentile m0.1", [](DeformOptions& o) { o.features.percentile_margin_rel = 0.1; }},
       {"percentile m0.25", [](DeformOptions& o) { o.features.percentile_margin_rel = 0.25; }},
       {"percentile m0.5", [](DeformOptions& o) { o.features.percentile_margin_rel = 0.5; }},

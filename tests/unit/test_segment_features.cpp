@@ -173,7 +173,7 @@ TEST_CASE("ray search finds the boundary at sub-voxel precision, solitary and bo
   const Volume v = sphere_volume(100, 0, 0, 0);
   const FeatureModel m = fit_feature_model(v, {kCentre}, 8.0, FeatureOptions{});
   const CorrespondenceOptions o{
-      .step_mm = 1.0, .bisection_steps = 10, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0};
+      .step_mm = 1.0, .bisection_steps = 10, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0, .step_edge_sigmas = 0};
   for (const Vec3& d : std::vector<Vec3>{{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, 0, -1}}) {
     const RayHit h = search_along_normal(m, v, kCentre, d, 32.0, o);
     std::printf("[segment] ray (%g, %g, %g): distance %.4f mm\n", d[0], d[1], d[2], h.distance_mm);
@@ -269,7 +269,7 @@ TEST_CASE("window AND gradient suppresses early stops on noise inside the organ"
   const std::vector<Vec3> origins(dirs.size(), kCentre);
   // the thesis search (no psmesh additions): these cases are about the predicates
   const CorrespondenceOptions co{
-      .step_mm = 0.5, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0, .threads = 2};
+      .step_mm = 0.5, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0, .step_edge_sigmas = 0, .threads = 2};
   auto early = [&](const FeatureModel& m, double* mean_err) {
     const auto hits = search_all(m, v, origins, dirs, 30.0, co);
     int count = 0;
@@ -304,7 +304,7 @@ TEST_CASE("bright vessel touching the seed sphere: percentile stops at it, GMM w
   });
   v.at(29, 32, 32) = -5.0f;
   const Vec3 px{1, 0, 0};
-  const CorrespondenceOptions co{.step_mm = 0.5, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0};
+  const CorrespondenceOptions co{.step_mm = 0.5, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0, .step_edge_sigmas = 0};
   auto ray = [&](const FeatureModel& m) { return search_along_normal(m, v, kCentre, px, 30.0, co).distance_mm; };
 
   const FeatureModel window = fit_feature_model(v, {kCentre}, 8.0, only(true, false, false, false));
@@ -359,7 +359,7 @@ TEST_CASE("search additions: edge refinement, speckle persistence, bright-run sk
     REQUIRE(h.outcome == RayOutcome::Feature);
     return h.target_lps[0];
   };
-  const CorrespondenceOptions thesis{.step_mm = 0.25, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0};
+  const CorrespondenceOptions thesis{.step_mm = 0.25, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 0, .step_edge_sigmas = 0};
   CorrespondenceOptions refine = thesis;
   refine.edge_refine_voxels = 6.0;  // 3 mm: the whole ramp
   CHECK(hit_x(scene(false, false), thesis) == Approx(20.0).margin(0.01));  // leaves the window at the ramp's start
@@ -377,4 +377,52 @@ TEST_CASE("search additions: edge refinement, speckle persistence, bright-run sk
   CHECK(hit_x(scene(false, true), skip) == Approx(21.0).margin(0.02));      // passes it
   skip.skip_bright_mm = 1.0;                                                // slab longer than allowed: stops
   CHECK(hit_x(scene(false, true), skip) < 8.5);
+}
+
+TEST_CASE("step-edge evidence stops rays at a faint boundary the window misses, not on noise", "[segment]") {
+  // Organ 60 (ball of radius 20 mm) against a neighbour of 50, noise sigma 3 in both (as liver against body-wall
+  // muscle in CT): the widened percentile window reaches down to ~51, so about 40 % of the neighbour's voxels are no
+  // feature and the speckle persistence passes the rest. The step test sees block means 10 (3.3 sigma) away.
+  const Volume v = sphere_volume(60, 50, 3, 3, 13);
+  FeatureModel m = fit_feature_model(v, {kCentre}, 8.0, only(false, true, false, false));
+  REQUIRE(m.organ_sigma > 2.5);
+  REQUIRE(m.organ_sigma < 3.5);  // IQR / 1.349 of N(60, 3) samples
+  REQUIRE(m.percentile.lo < 52.0);
+  const auto dirs = directions(1000);
+  const std::vector<Vec3> origins(dirs.size(), kCentre);
+  CorrespondenceOptions with{.step_mm = 0.5};  // the psmesh defaults: persistence, edge refinement, step edge 3 sigma
+  CorrespondenceOptions without = with;
+  without.step_edge_sigmas = 0;
+  m.step_noise = measure_step_noise(m, v, with);
+  // block means of 4 samples over 2 voxels of independent voxel noise: their difference is less noisy than a voxel
+  CHECK(m.step_noise > 0.5 * m.organ_sigma);
+  CHECK(m.step_noise < m.organ_sigma);
+  auto near_boundary = [&](const CorrespondenceOptions& co, int* early) {
+    const auto hits = search_all(m, v, origins, dirs, 30.0, co);
+    int ok = 0;
+    *early = 0;
+    for (const auto& h : hits) {
+      ok += h.has_target() && std::abs(h.distance_mm - 20.0) <= 2.0 ? 1 : 0;
+      *early += h.has_target() && h.distance_mm < 18.0 ? 1 : 0;
+    }
+    return double(ok) / double(hits.size());
+  };
+  int early_with = 0, early_without = 0;
+  const double ok_with = near_boundary(with, &early_with), ok_without = near_boundary(without, &early_without);
+  std::printf("[segment] faint boundary (60 vs 50, sigma 3): within 2 mm of it %.3f with the step test, %.3f without; "
+              "early stops %d / %d of 1000\n", ok_with, ok_without, early_with, early_without);
+  CHECK(ok_with > 0.9);
+  CHECK(ok_without < 0.6);
+  CHECK(early_with <= 10);
+
+  // Organ against background 0: the window finds the edge first; the step test neither moves the hits (they stay at
+  // the 50 % crossing, 20 mm) nor stops rays on noise inside.
+  const Volume b = sphere_volume(60, 0, 3, 3, 17);
+  FeatureModel mb = fit_feature_model(b, {kCentre}, 8.0, only(false, true, false, false));
+  mb.step_noise = measure_step_noise(mb, b, with);
+  const auto hw = search_all(mb, b, origins, dirs, 30.0, with);
+  const auto ho = search_all(mb, b, origins, dirs, 30.0, without);
+  int same = 0;
+  for (std::size_t i = 0; i < hw.size(); ++i) same += std::abs(hw[i].distance_mm - ho[i].distance_mm) < 0.5 ? 1 : 0;
+  CHECK(same >= 990);
 }
