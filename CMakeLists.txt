@@ -30,6 +30,9 @@ find_package(ZLIB REQUIRED)
 # CHOLMOD (SuiteSparse, Debian libsuitesparse-dev): the direct_cholmod method of the Laplacian solver.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+# TetGen 1.5 (Debian libtet1.5-dev): the tetrahedralize stage; only stages/tetrahedralize/tetgen_mesh.cpp includes it.
+find_path(TETGEN_INCLUDE_DIR tetgen.h REQUIRED)
+find_library(TETGEN_LIBRARY tet REQUIRED)
 # CGAL 5.5 is header-only (exact predicates for the intersection guard and the tests' independent checks).
 find_package(CGAL 5.5 REQUIRED)
 
@@ -52,6 +55,8 @@ target_link_libraries(psmesh_lib
   PRIVATE psmesh_itk CGAL::CGAL ${ITK_LIBRARIES} ZLIB::ZLIB)
 target_include_directories(psmesh_lib SYSTEM PRIVATE ${CHOLMOD_INCLUDE_DIR})
 target_link_libraries(psmesh_lib PRIVATE ${CHOLMOD_LIBRARY})
+target_include_directories(psmesh_lib SYSTEM PRIVATE ${TETGEN_INCLUDE_DIR})
+target_link_libraries(psmesh_lib PRIVATE ${TETGEN_LIBRARY})
 
 add_subdirectory(pipeline)
 add_subdirectory(stages)

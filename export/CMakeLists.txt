@@ -1,1 +1,1 @@
-target_sources(psmesh_lib PRIVATE png.cpp preview.cpp ply.cpp)
+target_sources(psmesh_lib PRIVATE png.cpp preview.cpp ply.cpp volume_mesh_io.cpp)

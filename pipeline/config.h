@@ -9,8 +9,10 @@
 
 #include "pipeline/output_options.h"
 #include "pipeline/params.h"
+#include "stages/assemble/assemble_options.h"
 #include "stages/ingest/ingest_options.h"
 #include "stages/preprocess/preprocess_options.h"
+#include "stages/tetrahedralize/tetrahedralize_options.h"
 #include "stages/segment/deform_options.h"
 
 namespace psm {
@@ -19,6 +21,8 @@ struct Config {
   IngestOptions ingest;
   PreprocessOptions preprocess;
   SegmentOptions segment;
+  AssembleOptions assemble;
+  TetrahedralizeOptions tetrahedralize;
   OutputOptions output;
 
   //! Parameter groups bound to this object's fields ("ingest", "preprocess.crop", ...). Rebuild after copying.

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "pipeline/config.h"
+#include "pipeline/mesh.h"
 #include "pipeline/seeds.h"
 #include "pipeline/volume.h"
 #include "stages/segment/deform.h"
@@ -37,6 +38,12 @@ struct PipelineData {
   std::vector<std::string> organs;
   std::optional<DeformResult> segmentation;
   std::vector<Mask> organ_masks;
+
+  // assemble: one validated closed surface per organ, in organ order (SurfaceMesh::organ = organs[i])
+  std::vector<SurfaceMesh> surfaces;
+
+  // tetrahedralize: one conforming mesh (a region per organ) or one per organ (TetrahedralizeOptions::multi_organ)
+  std::vector<TetMesh> tet_meshes;
 };
 
 }  // namespace psm

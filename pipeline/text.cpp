@@ -1,5 +1,6 @@
 #include "pipeline/text.h"
 
+#include <cctype>
 #include <sstream>
 
 namespace psm {
@@ -30,6 +31,13 @@ std::vector<std::string> split(const std::string& s, char sep) {
   while (std::getline(in, item, sep)) out.push_back(trim(item));
   if (!s.empty() && s.back() == sep) out.push_back("");
   return out;
+}
+
+std::string file_stem(const std::string& organ) {
+  std::string s = organ.empty() ? std::string("organ") : organ;
+  for (char& c : s)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) c = '_';
+  return s;
 }
 
 }  // namespace psm

@@ -9,6 +9,8 @@ PACKAGES=(
   libdraco-dev catch2
   # chosen additions
   libcli11-dev nlohmann-json3-dev libtbb-dev libbenchmark-dev zlib1g-dev libsuitesparse-dev
+  # independent readers for the volume-mesh writers' tests
+  python3-meshio gmsh
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -1,9 +1,11 @@
 #include "stages/registry.h"
 
 #include "pipeline/errors.h"
+#include "stages/assemble/assemble_stage.h"
 #include "stages/ingest/ingest_stage.h"
 #include "stages/preprocess/preprocess_stage.h"
 #include "stages/segment/segment_stage.h"
+#include "stages/tetrahedralize/tetrahedralize_stage.h"
 
 namespace psm {
 
@@ -12,6 +14,8 @@ std::vector<std::unique_ptr<Stage>> pipeline_stages() {
   s.push_back(std::make_unique<IngestStage>());
   s.push_back(std::make_unique<PreprocessStage>());
   s.push_back(std::make_unique<SegmentStage>());
+  s.push_back(std::make_unique<AssembleStage>());
+  s.push_back(std::make_unique<TetrahedralizeStage>());
   return s;
 }
 

@@ -3,7 +3,7 @@ include(Catch)
 
 # Unit and integration tests that need nothing outside the repository.
 file(GLOB PSMESH_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
-add_executable(psmesh_tests main.cpp support/test_support.cpp support/synthetic_volumes.cpp support/cgal_oracle.cpp ${PSMESH_TEST_SOURCES})
+add_executable(psmesh_tests main.cpp support/test_support.cpp support/synthetic_volumes.cpp support/cgal_oracle.cpp support/contact_fixtures.cpp ${PSMESH_TEST_SOURCES})
 psmesh_target_options(psmesh_tests)
 target_link_libraries(psmesh_tests PRIVATE psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES})
 target_include_directories(psmesh_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -9,6 +9,7 @@
 #include "export/preview.h"
 #include "pipeline/errors.h"
 #include "pipeline/pipeline_data.h"
+#include "pipeline/text.h"
 #include "stages/ingest/read_exam.h"
 #include "stages/segment/deform.h"
 #include "stages/segment/organ_mask.h"
@@ -18,14 +19,6 @@ namespace psm {
 namespace {
 
 const char* kLabelLegend = "label: 0 free, 1 solitary, 2 flipping, 3 mesh-intersecting, 4 static";
-
-//! Organ name as a file-name stem: letters, digits, '-' and '_' kept, anything else '_'.
-std::string file_stem(const std::string& organ) {
-  std::string s = organ.empty() ? std::string("organ") : organ;
-  for (char& c : s)
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) c = '_';
-  return s;
-}
 
 nlohmann::json counts_json(const LabelCounts& c) {
   return {{"free", c.free}, {"solitary", c.solitary}, {"flipping", c.flipping},

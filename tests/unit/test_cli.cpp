@@ -60,8 +60,8 @@ TEST_CASE("psmesh run writes the work volume, seeds and a traceable report.json"
                                 "--preprocess.crop.margin_mm", "6", "--progress", "lines"});
   INFO(r.err);
   REQUIRE(r.exit_code == 0);
-  REQUIRE_THAT(r.err, Catch::Contains("[1/3] ingest") && Catch::Contains("[2/3] preprocess") &&
-                          Catch::Contains("[3/3] segment"));
+  REQUIRE_THAT(r.err, Catch::Contains("[1/5] ingest") && Catch::Contains("[2/5] preprocess") &&
+                          Catch::Contains("[3/5] segment") && Catch::Contains("[4/5] assemble") && Catch::Contains("[5/5] tetrahedralize"));
   REQUIRE(fs::exists(out / "work_volume.nrrd"));
   REQUIRE(fs::exists(out / "seeds" / "liver_seeds.mrk.json"));
   std::ifstream in(out / "report.json");
@@ -73,8 +73,10 @@ TEST_CASE("psmesh run writes the work volume, seeds and a traceable report.json"
   REQUIRE(report["parameters"]["preprocess"]["smooth"]["iterations"] == 2);   // from the file
   REQUIRE(report["parameters"]["preprocess"]["crop"]["margin_mm"] == 6.0);    // from the command line
   REQUIRE(report["software"]["itk"] == "5.2.1");
-  REQUIRE(report["stages"].size() == 3);
+  REQUIRE(report["stages"].size() == 5);
   REQUIRE(fs::exists(out / "liver_mask.nii.gz"));
+  REQUIRE(fs::exists(out / "liver_surface.ply"));
+  REQUIRE(report["stages"][3]["metrics"]["organs"][0]["validation"]["closed"] == true);
   for (const auto& s : report["stages"]) {
     REQUIRE(s["status"] == "ok");
     REQUIRE(s["wall_s"].get<double>() >= 0.0);

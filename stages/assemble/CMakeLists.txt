@@ -1,0 +1,2 @@
+# The assemble stage (METHOD.md §4): static removal, loop pairing and zipper stitching, seam smoothing, union fallback.
+target_sources(psmesh_lib PRIVATE remove_static.cpp zipper.cpp seam_smoothing.cpp union_fallback.cpp mesh_checks.cpp mask_surface.cpp assemble.cpp assemble_stage.cpp)

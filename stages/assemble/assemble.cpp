@@ -1,0 +1,239 @@
+// The assemble stage core; see assemble.h.
+#include "stages/assemble/assemble.h"
+
+#include <chrono>
+#include <set>
+
+#include "pipeline/errors.h"
+#include "stages/assemble/mask_surface.h"
+#include "stages/assemble/remove_static.h"
+#include "stages/assemble/seam_smoothing.h"
+#include "stages/assemble/union_fallback.h"
+#include "stages/assemble/zipper.h"
+#include "stages/segment/rasterize.h"
+
+namespace psm {
+namespace {
+
+//! Drops unreferenced vertices; remaps `keep_track` (indices into the input) to the output, dropping unreferenced.
+SurfaceMesh compact(const std::vector<Vec3>& pos, const std::vector<Triangle>& tris, std::vector<std::int32_t>& keep_track) {
+  std::vector<std::int32_t> index(pos.size(), -1);
+  SurfaceMesh s;
+  for (const Triangle& t : tris) {
+    Triangle u{};
+    for (int k = 0; k < 3; ++k) {
+      auto& i = index[static_cast<std::size_t>(t[k])];
+      if (i < 0) i = static_cast<std::int32_t>(s.vertices_lps_mm.size()), s.vertices_lps_mm.push_back(pos[static_cast<std::size_t>(t[k])]);
+      u[k] = i;
+    }
+    s.triangles.push_back(u);
+  }
+  std::vector<std::int32_t> mapped;
+  for (std::int32_t v : keep_track)
+    if (index[static_cast<std::size_t>(v)] >= 0) mapped.push_back(index[static_cast<std::size_t>(v)]);
+  keep_track = std::move(mapped);
+  return s;
+}
+
+//! The Stitch path; returns "" on success (r filled), else the reason.
+std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOptions& o, AssembleResult& r) {
+  std::vector<Vec3> pos;
+  std::vector<Triangle> tris;
+  std::vector<BoundaryLoop> loops;
+  r.removed_vertices = r.cleanup_faces = 0;
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    StaticRemoval sr;
+    try {
+      sr = remove_static(meshes[m]);
+    } catch (const TopologyError& e) {
+      return std::string("static removal of mesh ") + std::to_string(m) + ": " + e.what();
+    }
+    if (sr.triangles.empty()) return "mesh " + std::to_string(m) + " has no face left after static removal";
+    const auto offset = static_cast<std::int32_t>(pos.size());
+    pos.insert(pos.end(), meshes[m].vertices_lps_mm.begin(), meshes[m].vertices_lps_mm.end());
+    for (Triangle t : sr.triangles) tris.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+    for (auto& l : sr.loops) {
+      BoundaryLoop b{static_cast<std::int32_t>(m), {}};
+      for (std::int32_t v : l) b.vertices.push_back(v + offset);
+      loops.push_back(std::move(b));
+    }
+    r.removed_vertices += sr.removed_vertices;
+    r.cleanup_faces += sr.cleanup_faces;
+  }
+  r.loops = static_cast<std::int64_t>(loops.size());
+  const LoopPairing pairing = pair_loops(pos, loops, o);
+  if (!pairing.unpaired.empty()) {
+    std::string why = std::to_string(pairing.unpaired.size()) + " of " + std::to_string(loops.size()) +
+                      " boundary loops unpaired";
+    for (const std::string& p : pairing.problems) why += "; " + p;
+    return why;
+  }
+  std::vector<std::int32_t> seam;
+  r.stitched_triangles = 0;
+  for (const auto& [a, b] : pairing.pairs) {
+    const auto band = zip_loops(pos, loops[static_cast<std::size_t>(a)].vertices, loops[static_cast<std::size_t>(b)].vertices);
+    tris.insert(tris.end(), band.begin(), band.end());
+    r.stitched_triangles += static_cast<std::int64_t>(band.size());
+    for (std::int32_t l : {a, b})
+      seam.insert(seam.end(), loops[static_cast<std::size_t>(l)].vertices.begin(), loops[static_cast<std::size_t>(l)].vertices.end());
+  }
+  r.seams = static_cast<std::int64_t>(pairing.pairs.size());
+  SurfaceMesh s = compact(pos, tris, seam);
+  const SurfaceCheck before = check_surface(s);
+  if (!before.ok()) return "zipped surface before relaxation: " + before.problems();
+  const SeamSmoothingResult sm = smooth_seam(
+      s, seam, {.rings = o.smoothing_rings, .iterations = o.smoothing_iterations, .step = o.smoothing_step, .taubin_mu = o.smoothing_taubin_mu});
+  s.vertices_lps_mm = sm.positions;
+  const SurfaceCheck after = check_surface(s);
+  if (!after.ok()) return "zipped surface after relaxation: " + after.problems();
+  r.smoothing_iterations = sm.iterations_done;
+  r.smoothing_max_move_mm = sm.max_move_mm;
+  r.surface = std::move(s);
+  r.seam_vertices = std::move(seam);
+  r.path = AssemblePath::Stitch;
+  return "";
+}
+
+std::string try_union(const std::vector<PartialMesh>& meshes, const UnionFallbackOptions& uo, AssemblePath path,
+                      const AssembleOptions& o, AssembleResult& r) {
+  try {
+    UnionFallbackResult u = union_fallback(meshes, uo);
+    const SurfaceCheck c = check_surface(u.surface);
+    if (!c.ok()) return "union: " + c.problems();
+    // The same guarded seam relaxation as the stitch path, around the intersection curves.
+    const SeamSmoothingResult sm = smooth_seam(u.surface, u.curve_vertex_indices,
+                                               {.rings = o.smoothing_rings, .iterations = o.smoothing_iterations,
+                                                .step = o.smoothing_step, .taubin_mu = o.smoothing_taubin_mu});
+    SurfaceMesh smoothed = u.surface;
+    smoothed.vertices_lps_mm = sm.positions;
+    if (check_surface(smoothed).ok()) {
+      u.surface = std::move(smoothed);
+      r.smoothing_iterations = sm.iterations_done;
+      r.smoothing_max_move_mm = sm.max_move_mm;
+    }
+    r.surface = std::move(u.surface);
+    r.seam_vertices = std::move(u.curve_vertex_indices);
+    r.path = path;
+    return "";
+  } catch (const TopologyError& e) {
+    return e.what();
+  }
+}
+
+}  // namespace
+
+const char* assemble_path_name(AssemblePath path) {
+  switch (path) {
+    case AssemblePath::Single: return "single";
+    case AssemblePath::Stitch: return "stitch";
+    case AssemblePath::Union: return "union";
+    case AssemblePath::UnionWide: return "union-wide";
+    case AssemblePath::MaskSurface: return "mask-surface";
+  }
+  return "?";
+}
+
+AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std::string& organ,
+                              const AssembleOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (meshes.empty()) throw InvalidInput("assemble_organ: organ '" + organ + "' has no partial mesh");
+  AssembleResult r;
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const PartialMesh& p = meshes[m];
+    if (p.is_static.size() != p.vertices_lps_mm.size())
+      throw InvalidInput("assemble_organ: mesh " + std::to_string(m) + " has " + std::to_string(p.is_static.size()) +
+                         " static flags for " + std::to_string(p.vertices_lps_mm.size()) + " vertices");
+    for (auto s : p.is_static) r.static_vertices += s != 0;
+    r.partial_volume_sum_mm3 += enclosed_volume_mm3({"", p.vertices_lps_mm, p.triangles});
+  }
+  std::string reasons;
+  auto note = [&](const char* path, const std::string& why) {
+    reasons += (reasons.empty() ? "" : " | ") + std::string(path) + ": " + why;
+  };
+  bool done = false;
+  if (meshes.size() == 1 && r.static_vertices == 0) {
+    const SurfaceMesh s{"", meshes[0].vertices_lps_mm, meshes[0].triangles};
+    const SurfaceCheck c = check_surface(s);
+    if (c.ok()) r.surface = s, r.path = AssemblePath::Single, done = true;
+    else note("single", c.problems());
+  }
+  if (!done && meshes.size() > 1 && options.try_stitch) {
+    const std::string why = try_stitch(meshes, options, r);
+    if (why.empty()) done = true;
+    else note("stitch", why);
+  }
+  if (!done && options.try_union) {
+    const UnionFallbackOptions uo{.margin_mm = options.union_margin_mm, .remesh_rings = options.union_remesh_rings};
+    std::string why = try_union(meshes, uo, AssemblePath::Union, options, r);
+    if (why.empty()) {
+      done = true;
+    } else {
+      note("union", why);
+      double edge = 0;  // median-ish edge: mean edge of the first mesh
+      std::int64_t count = 0;
+      for (const Triangle& t : meshes[0].triangles)
+        edge += norm(meshes[0].vertices_lps_mm[static_cast<std::size_t>(t[0])] - meshes[0].vertices_lps_mm[static_cast<std::size_t>(t[1])]), ++count;
+      edge /= static_cast<double>(std::max<std::int64_t>(count, 1));
+      for (const double share : {0.5, 1.0}) {  // wider margins: close tunnels left along junction lines
+        const UnionFallbackOptions wide{.margin_mm = 3 * options.union_margin_mm + share * edge,
+                                        .remesh_rings = options.union_remesh_rings};
+        why = try_union(meshes, wide, AssemblePath::UnionWide, options, r);
+        if (why.empty()) {
+          done = true;
+          break;
+        }
+        note("union-wide", "margin " + std::to_string(wide.margin_mm) + " mm: " + why);
+      }
+    }
+  }
+  if (!done && options.try_mask_surface) {
+    try {
+      MaskSurfaceResult ms = surface_from_union_mask(
+          meshes, {.voxel_mm = options.mask_voxel_rel * options.voxel_mm,
+                   .seam_gap_mm = options.mask_seam_gap_voxels * options.voxel_mm,
+                   .closing_mm = options.mask_closing_voxels * options.voxel_mm,
+                   .facet_size_rel = 1.0 / options.mask_voxel_rel,        // facets about one work voxel
+                   .facet_distance_rel = 0.25 / options.mask_voxel_rel});  // within a quarter voxel of the level
+      const SurfaceCheck c = check_surface(ms.surface);
+      if (c.ok()) {
+        r.surface = std::move(ms.surface);
+        r.seam_vertices.clear();
+        r.path = AssemblePath::MaskSurface;
+        done = true;
+      } else {
+        note("mask-surface", c.problems());
+      }
+    } catch (const TopologyError& e) {
+      note("mask-surface", e.what());
+    }
+  }
+  if (!done)
+    throw TopologyError("assemble_organ: organ '" + organ + "': no path gave a valid surface: " +
+                        (reasons.empty() ? std::string("no path enabled") : reasons));
+  r.fallback_reason = reasons;
+  r.surface.organ = organ;
+  std::vector<std::uint8_t> flags(r.surface.vertices_lps_mm.size(), 0);
+  for (std::int32_t v : r.seam_vertices) flags[static_cast<std::size_t>(v)] = 1;
+  r.dihedral = dihedral_stats(r.surface, flags);
+  r.volume_mm3 = enclosed_volume_mm3(r.surface);
+  r.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+std::vector<PartialMesh> partial_meshes_of(const DeformResult& result, std::int32_t organ) {
+  std::set<std::pair<std::int32_t, std::int32_t>> foreign;  // (mesh, vertex) frozen against another organ
+  for (const ContactPair& c : result.organ_contacts) foreign.insert({c.mesh_a, c.vertex_a}), foreign.insert({c.mesh_b, c.vertex_b});
+  std::vector<PartialMesh> out;
+  for (std::size_t m = 0; m < result.meshes.size(); ++m) {
+    const DeformedMesh& d = result.meshes[m];
+    if (d.organ != organ) continue;
+    PartialMesh p{d.positions_lps_mm, result.sphere.triangles, std::vector<std::uint8_t>(d.positions_lps_mm.size(), 0)};
+    for (std::size_t v = 0; v < d.labels.size() && v < p.is_static.size(); ++v)
+      p.is_static[v] = d.labels[v] == VertexLabel::Static &&
+                       !foreign.count({static_cast<std::int32_t>(m), static_cast<std::int32_t>(v)});
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+}  // namespace psm

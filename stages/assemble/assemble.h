@@ -1,0 +1,56 @@
+#pragma once
+// The assemble stage core (METHOD.md §4): one organ's partial closed meshes (quad-spheres deformed by the segment
+// stage, with static contact vertices) become ONE closed, 2-manifold, outward, genus-0 surface free of
+// self-intersection. Paths, tried in order until the result validates (mesh_checks.h):
+//   Single         one mesh without static vertices: returned as is;
+//   Stitch         static vertices removed (remove_static), facing boundary loops paired (pair_loops) and zipped
+//                  (zip_loops), seam relaxed (smooth_seam);
+//   Union          dilated contact zones united by CGAL corefinement, seam band remeshed (union_fallback);
+//   UnionWide      the same with three times the margin plus half, then one, mean edge length (closes tunnels a
+//                  narrow margin can leave along lines where 4+ meshes meet);
+//   MaskSurface    the surface of the union mask, meshed by CGAL's Delaunay surface mesher (mask_surface.h).
+// Every failed path leaves its reason in the result; when all fail, psm::TopologyError carries all reasons.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/mesh.h"
+#include "stages/assemble/assemble_options.h"
+#include "stages/assemble/mesh_checks.h"
+#include "stages/segment/deform.h"
+
+namespace psm {
+
+enum class AssemblePath { Single, Stitch, Union, UnionWide, MaskSurface };
+const char* assemble_path_name(AssemblePath path);
+
+struct AssembleResult {
+  SurfaceMesh surface;
+  AssemblePath path = AssemblePath::Single;
+  std::string fallback_reason;           //!< why the paths before `path` failed ("" for Single / Stitch)
+  std::int64_t static_vertices = 0;      //!< static flags over all meshes
+  std::int64_t removed_vertices = 0;     //!< stitch: vertices dropped (static + clean-up)
+  std::int64_t cleanup_faces = 0;        //!< stitch: faces removed by the manifold clean-up
+  std::int64_t loops = 0;                //!< stitch: boundary loops found
+  std::int64_t seams = 0;                //!< stitch: loop pairs zipped
+  std::int64_t stitched_triangles = 0;   //!< stitch: band triangles
+  std::vector<std::int32_t> seam_vertices;  //!< into surface: stitch: loop vertices; union: corefinement vertices
+  int smoothing_iterations = 0;          //!< stitch: seam relaxation iterations kept
+  double smoothing_max_move_mm = 0.0;
+  DihedralStats dihedral;                //!< seam vs rest, on the final surface
+  double volume_mm3 = 0.0;               //!< enclosed by the surface
+  double partial_volume_sum_mm3 = 0.0;   //!< sum of the partial meshes' volumes (they do not overlap)
+  double wall_s = 0.0;
+};
+
+//! Assembles one organ's partial meshes (each closed, CCW outward, with #V static flags; static vertices are those
+//! facing another mesh of the SAME organ). `organ` names the result. \throw psm::InvalidInput (no meshes, bad sizes),
+//! psm::TopologyError when every path fails (message lists each path's reason).
+AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std::string& organ,
+                              const AssembleOptions& options = {});
+
+//! The partial meshes of `organ` from a deformation result: positions, the sphere's triangles, and static = label
+//! Static unless the vertex is in an organ contact pair (frozen against ANOTHER organ, so it stays surface).
+std::vector<PartialMesh> partial_meshes_of(const DeformResult& result, std::int32_t organ);
+
+}  // namespace psm

@@ -1,0 +1,79 @@
+#pragma once
+// Plain data of the assemble stage (METHOD.md §4): the partial meshes of one organ as the segment stage leaves them
+// (closed quad-spheres with static contact vertices) and the options of every step. Light header.
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "pipeline/geometry.h"
+#include "pipeline/params.h"
+
+namespace psm {
+
+using Triangle = std::array<std::int32_t, 3>;
+
+//! One closed partial mesh of an organ: CCW-from-outside triangles, LPS mm, and a flag per vertex (1 = static, i.e.
+//! frozen at a contact with another mesh of the same organ).
+struct PartialMesh {
+  std::vector<Vec3> vertices_lps_mm;
+  std::vector<Triangle> triangles;
+  std::vector<std::uint8_t> is_static;  //!< #V
+};
+
+struct AssembleOptions {
+  //! Loop pairing: two boundary loops of different meshes are paired only when the mean distance (mm) from each
+  //! loop's vertices to the nearest vertex of the other is at most this (contact gaps are 0-2 voxels).
+  double max_pair_distance_mm = 4.0;
+  //! Loop pairing: at least this share of each loop's vertices must have their nearest foreign loop vertex on the
+  //! partner loop (otherwise the loop faces several meshes, a junction the zipper does not handle). In (0, 1].
+  double min_pair_share = 0.9;
+  //! Seam relaxation: umbrella smoothing of the seam vertices and this many rings around them (others fixed).
+  int smoothing_rings = 2;
+  int smoothing_iterations = 30;
+  double smoothing_step = 0.5;  //!< lambda of v <- v + lambda (mean(neighbours) - v), (0, 1]
+  double smoothing_taubin_mu = -0.53;  //!< Taubin's mu step after each lambda step; 0 = plain umbrella, (-1, 0]
+  //! Union fallback: each static vertex moves towards the nearest other mesh by its gap to it plus this margin
+  //! (mm), so that touching meshes overlap before the CGAL union. With 0.4 the 4- and 8-mesh fixtures (1.5 mm voxels)
+  //! need the UnionWide retry (a tunnel along the junction line); 0.8 closes it at once but its rim bumps put the
+  //! result up to 1.64 mm (> 1 voxel) from the partial meshes.
+  double union_margin_mm = 0.4;
+  //! Union fallback: isotropic remeshing of the faces within this many rings of the intersection curve (0 = off).
+  int union_remesh_rings = 2;
+  //! Which paths may run (for tests and diagnosis); the fallbacks run only when the paths before them fail.
+  bool try_stitch = true;
+  bool try_union = true;
+  //! Last fallback (mask_surface.h): the surface of the union mask, rasterised at mask_voxel_rel x voxel_mm, seams
+  //! up to mask_seam_gap_voxels x voxel_mm wide filled, meshed by CGAL's Delaunay surface mesher.
+  bool try_mask_surface = true;
+  double mask_voxel_rel = 0.5;
+  double mask_seam_gap_voxels = 3.0;
+  double mask_closing_voxels = 1.5;
+  //! The work volume's voxel (mm), set by the assemble stage from the segment stage's grid (not a user parameter).
+  double voxel_mm = 1.0;
+
+  std::vector<Param> params() {
+    return {real("max_pair_distance_mm", max_pair_distance_mm, 0.0, 1000.0, "mm",
+                 "boundary loops of two meshes are stitched only when this close on average"),
+            real("min_pair_share", min_pair_share, 0.01, 1.0, "",
+                 "share of a loop's vertices whose nearest foreign loop is the partner"),
+            integer("smoothing_rings", smoothing_rings, 0, 100, "", "seam relaxation: rings around the seam"),
+            integer("smoothing_iterations", smoothing_iterations, 0, 10000, "", "seam relaxation: iterations"),
+            real("smoothing_step", smoothing_step, 1e-3, 1.0, "", "seam relaxation: Taubin lambda"),
+            real("smoothing_taubin_mu", smoothing_taubin_mu, -1.0, 0.0, "", "seam relaxation: Taubin mu; 0 = umbrella"),
+            real("union_margin_mm", union_margin_mm, 0.0, 100.0, "mm",
+                 "union fallback: overlap given to touching meshes before the CGAL union"),
+            integer("union_remesh_rings", union_remesh_rings, 0, 100, "",
+                    "union fallback: remesh this many rings around the intersection curve; 0 = off"),
+            flag("try_stitch", try_stitch, "try the zipper stitch before the union fallback"),
+            flag("try_union", try_union, "fall back to the CGAL union when stitching fails"),
+            flag("try_mask_surface", try_mask_surface,
+                 "last fallback: mesh the surface of the union mask when stitching and the union fail"),
+            real("mask_voxel_rel", mask_voxel_rel, 0.05, 10.0, "", "mask fallback grid spacing, fraction of a voxel"),
+            real("mask_seam_gap_voxels", mask_seam_gap_voxels, 0.0, 100.0, "voxels",
+                 "mask fallback: gaps up to this wide between two meshes are filled"),
+            real("mask_closing_voxels", mask_closing_voxels, 0.0, 100.0, "voxels",
+                 "mask fallback: morphological closing radius (removes thin tunnels)")};
+  }
+};
+
+}  // namespace psm

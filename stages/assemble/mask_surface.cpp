@@ -1,0 +1,224 @@
+// Surface from the union mask; see mask_surface.h. CGAL Mesh_3 meshes the 0.5 level of the blurred mask as an implicit
+// domain (negative inside); only the boundary facets are kept.
+#include "stages/assemble/mask_surface.h"
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Labeled_mesh_domain_3.h>
+#include <CGAL/Mesh_complex_3_in_triangulation_3.h>
+#include <CGAL/Mesh_criteria_3.h>
+#include <CGAL/Mesh_triangulation_3.h>
+#include <CGAL/Surface_mesh.h>
+#include <CGAL/facets_in_complex_3_to_triangle_mesh.h>
+#include <CGAL/make_mesh_3.h>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <numeric>
+
+#include "pipeline/errors.h"
+#include "pipeline/volume.h"
+#include "stages/evaluate/metrics.h"
+#include "stages/segment/organ_mask.h"
+#include "stages/segment/rasterize.h"
+
+namespace psm {
+namespace {
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Domain = CGAL::Labeled_mesh_domain_3<K>;
+using Tr = CGAL::Mesh_triangulation_3<Domain, CGAL::Default, CGAL::Sequential_tag>::type;
+using C3t3 = CGAL::Mesh_complex_3_in_triangulation_3<Tr>;
+using Criteria = CGAL::Mesh_criteria_3<Tr>;
+
+//! Separable Gaussian blur in place (sigma in voxels, kernel to 3 sigma, clamped borders).
+void blur(Volume& v, double sigma) {
+  if (!(sigma > 0.0)) return;
+  const int r = std::max(1, static_cast<int>(std::ceil(3.0 * sigma)));
+  std::vector<double> w(2 * r + 1);
+  for (int d = -r; d <= r; ++d) w[d + r] = std::exp(-0.5 * d * d / (sigma * sigma));
+  const double total = std::accumulate(w.begin(), w.end(), 0.0);
+  for (double& x : w) x /= total;
+  const Index3 n = v.grid.size;
+  std::vector<float> line;
+  for (int axis = 0; axis < 3; ++axis) {
+    const std::int64_t len = n[axis];
+    line.resize(static_cast<std::size_t>(len));
+    const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+    for (std::int64_t u = 0; u < n[a1]; ++u)
+      for (std::int64_t t = 0; t < n[a2]; ++t) {
+        auto idx = [&](std::int64_t s) {
+          std::array<std::int64_t, 3> ijk{};
+          ijk[axis] = s, ijk[a1] = u, ijk[a2] = t;
+          return v.linear(ijk[0], ijk[1], ijk[2]);
+        };
+        for (std::int64_t s = 0; s < len; ++s) line[static_cast<std::size_t>(s)] = v.voxels[idx(s)];
+        for (std::int64_t s = 0; s < len; ++s) {
+          double acc = 0.0;
+          for (int d = -r; d <= r; ++d)
+            acc += w[d + r] * line[static_cast<std::size_t>(std::clamp<std::int64_t>(s + d, 0, len - 1))];
+          v.voxels[idx(s)] = static_cast<float>(acc);
+        }
+      }
+  }
+}
+
+//! Morphological closing by a ball of radius r_mm (exact distance transforms), then every background voxel that the
+//! grid border cannot reach through 6-connected background is filled (cavities). Removes the thin tunnels and voids
+//! that unstitched contact seams leave, which would otherwise become handles of the surface.
+void close_and_fill(Mask& m, double r_mm) {
+  const double r2 = r_mm * r_mm;
+  if (r_mm > 0.0) {
+    const Image<double> d_in = squared_distance_transform_mm2(m);
+    Mask dilated(m.grid, 0);
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) dilated.voxels[i] = d_in.voxels[i] <= r2 ? 1 : 0;
+    Mask outside(m.grid, 0);
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = dilated.voxels[i] ? 0 : 1;
+    const Image<double> d_out = squared_distance_transform_mm2(outside);
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) m.voxels[i] = d_out.voxels[i] > r2 ? 1 : 0;
+  }
+  const Index3 n = m.grid.size;
+  std::vector<std::uint8_t> reached(m.voxels.size(), 0);
+  std::vector<std::size_t> stack;
+  auto push = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    const std::size_t l = m.linear(i, j, k);
+    if (!m.voxels[l] && !reached[l]) reached[l] = 1, stack.push_back(l);
+  };
+  for (std::int64_t k = 0; k < n[2]; ++k)
+    for (std::int64_t j = 0; j < n[1]; ++j)
+      for (std::int64_t i = 0; i < n[0]; ++i)
+        if (i == 0 || j == 0 || k == 0 || i == n[0] - 1 || j == n[1] - 1 || k == n[2] - 1) push(i, j, k);
+  while (!stack.empty()) {
+    const std::size_t l = stack.back();
+    stack.pop_back();
+    const auto i = static_cast<std::int64_t>(l % static_cast<std::size_t>(n[0]));
+    const auto j = static_cast<std::int64_t>((l / static_cast<std::size_t>(n[0])) % static_cast<std::size_t>(n[1]));
+    const auto k = static_cast<std::int64_t>(l / static_cast<std::size_t>(n[0] * n[1]));
+    if (i > 0) push(i - 1, j, k);
+    if (i + 1 < n[0]) push(i + 1, j, k);
+    if (j > 0) push(i, j - 1, k);
+    if (j + 1 < n[1]) push(i, j + 1, k);
+    if (k > 0) push(i, j, k - 1);
+    if (k + 1 < n[2]) push(i, j, k + 1);
+  }
+  for (std::size_t l = 0; l < m.voxels.size(); ++l)
+    if (!reached[l]) m.voxels[l] = 1;
+}
+
+//! Keeps the face-connected component with the largest |enclosed volume|; returns the number dropped.
+std::int64_t keep_largest_component(SurfaceMesh& m) {
+  const auto nf = m.triangles.size();
+  std::vector<std::int32_t> parent(m.vertices_lps_mm.size());
+  std::iota(parent.begin(), parent.end(), 0);
+  std::function<std::int32_t(std::int32_t)> find = [&](std::int32_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  for (const auto& t : m.triangles) {
+    parent[find(t[1])] = find(t[0]);
+    parent[find(t[2])] = find(t[0]);
+  }
+  std::vector<double> volume(m.vertices_lps_mm.size(), 0.0);
+  for (const auto& t : m.triangles) {
+    const Vec3 &a = m.vertices_lps_mm[t[0]], &b = m.vertices_lps_mm[t[1]], &c = m.vertices_lps_mm[t[2]];
+    volume[find(t[0])] += dot(a, cross(b, c)) / 6.0;
+  }
+  std::int32_t best = -1;
+  std::int64_t roots = 0;
+  for (std::size_t v = 0; v < parent.size(); ++v)
+    if (find(static_cast<std::int32_t>(v)) == static_cast<std::int32_t>(v)) {
+      ++roots;
+      if (best < 0 || std::abs(volume[v]) > std::abs(volume[best])) best = static_cast<std::int32_t>(v);
+    }
+  SurfaceMesh out{m.organ, {}, {}};
+  std::vector<std::int32_t> remap(m.vertices_lps_mm.size(), -1);
+  for (std::size_t f = 0; f < nf; ++f) {
+    auto t = m.triangles[f];
+    if (find(t[0]) != best) continue;
+    for (auto& i : t) {
+      if (remap[i] < 0) {
+        remap[i] = static_cast<std::int32_t>(out.vertices_lps_mm.size());
+        out.vertices_lps_mm.push_back(m.vertices_lps_mm[i]);
+      }
+      i = remap[i];
+    }
+    out.triangles.push_back(t);
+  }
+  const std::int64_t isolated = 0;
+  m = std::move(out);
+  return std::max<std::int64_t>(0, roots - 1) + isolated;
+}
+
+}  // namespace
+
+MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& o) {
+  if (meshes.empty()) throw InvalidInput("surface_from_union_mask: no meshes");
+  if (!(o.voxel_mm > 0.0) || !(o.seam_gap_mm >= 0.0) || !(o.blur_sigma_voxels >= 0.0) || !(o.facet_size_rel > 0.0) ||
+      !(o.facet_distance_rel > 0.0) || !(o.facet_angle_deg > 0.0 && o.facet_angle_deg <= 30.0))
+    throw InvalidInput("surface_from_union_mask: options out of range (voxel_mm " + std::to_string(o.voxel_mm) +
+                       ", facet_angle_deg " + std::to_string(o.facet_angle_deg) + ")");
+  Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+          std::numeric_limits<double>::infinity()};
+  Vec3 hi{-lo[0], -lo[1], -lo[2]};
+  std::vector<SurfaceMesh> closed;
+  for (const PartialMesh& p : meshes) {
+    for (const Vec3& v : p.vertices_lps_mm)
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[a]), hi[a] = std::max(hi[a], v[a]);
+    closed.push_back({"", p.vertices_lps_mm, p.triangles});
+  }
+  const double h = o.voxel_mm;
+  const double margin = 3.0 * h + 3.0 * o.blur_sigma_voxels * h + o.closing_mm;
+  Grid grid;
+  grid.spacing_mm = {h, h, h};
+  for (int a = 0; a < 3; ++a) {
+    grid.origin_mm[a] = lo[a] - margin;
+    grid.size[a] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a] + 2.0 * margin) / h)) + 1;
+  }
+  OrganMaskResult om = organ_mask(closed, grid, {.seam_gap_mm = o.seam_gap_mm});
+  MaskSurfaceResult result;
+  result.mask_voxels = om.union_voxels + om.seam_voxels;
+  if (result.mask_voxels == 0) throw TopologyError("surface_from_union_mask: the union mask is empty");
+  close_and_fill(om.mask, o.closing_mm);
+  Volume field(grid, 0.0f);
+  for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = om.mask.voxels[i] ? 1.0f : 0.0f;
+  blur(field, o.blur_sigma_voxels);
+
+  const std::function<double(const K::Point_3&)> f = [&](const K::Point_3& p) {
+    const Vec3 ijk = grid.lps_to_index({p.x(), p.y(), p.z()});
+    if (!grid.contains_index(ijk)) return 0.5;
+    return 0.5 - static_cast<double>(sample_trilinear(field, ijk));
+  };
+  const Vec3 c = 0.5 * (lo + hi);
+  const double radius = 0.5 * norm(hi - lo) + margin;
+  const Domain domain = Domain::create_implicit_mesh_domain(
+      f, K::Sphere_3(K::Point_3(c[0], c[1], c[2]), radius * radius),
+      CGAL::parameters::relative_error_bound = 1e-6);
+  namespace p = CGAL::parameters;
+  const Criteria criteria(p::facet_angle = o.facet_angle_deg, p::facet_size = o.facet_size_rel * h,
+                          p::facet_distance = o.facet_distance_rel * h, p::cell_radius_edge_ratio = 3.0);
+  const C3t3 c3t3 =
+      CGAL::make_mesh_3<C3t3>(domain, criteria, p::no_perturb(), p::no_exude(), p::no_lloyd(), p::no_odt(), p::manifold());
+  CGAL::Surface_mesh<K::Point_3> sm;
+  CGAL::facets_in_complex_3_to_triangle_mesh(c3t3, sm);
+  SurfaceMesh& s = result.surface;
+  std::vector<std::int32_t> index(sm.number_of_vertices(), -1);
+  for (auto v : sm.vertices()) {
+    index[v.idx()] = static_cast<std::int32_t>(s.vertices_lps_mm.size());
+    const auto& p = sm.point(v);
+    s.vertices_lps_mm.push_back(Vec3{p.x(), p.y(), p.z()});
+  }
+  for (auto fc : sm.faces()) {
+    std::array<std::int32_t, 3> t{};
+    int k = 0;
+    for (auto v : CGAL::vertices_around_face(sm.halfedge(fc), sm)) t[k++] = index[v.idx()];
+    s.triangles.push_back(t);
+  }
+  if (s.triangles.empty()) throw TopologyError("surface_from_union_mask: the surface mesher produced no facet");
+  result.components_dropped = keep_largest_component(s);
+  if (enclosed_volume_mm3(s) < 0.0)
+    for (auto& t : s.triangles) std::swap(t[1], t[2]);
+  return result;
+}
+
+}  // namespace psm

@@ -1,0 +1,41 @@
+#pragma once
+// Checks the assemble paths run on their candidates: the shared validation's verdict (check_surface), CGAL's
+// self-intersection test for the guarded smoothing steps, and the seam's dihedral-angle statistics.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/mesh.h"
+
+namespace psm {
+
+//! The shared validation's verdict (stages/validate/surface_validation.h: valid_organ_surface) in the form the
+//! assemble paths use.
+struct SurfaceCheck {
+  bool valid = false;
+  std::string reasons;  //!< the problems, "; "-separated; "" when valid
+  double volume_mm3 = 0.0;
+  bool ok() const { return valid; }
+  const std::string& problems() const { return reasons; }
+};
+
+//! validate_surface(mesh).valid_organ_surface() and its problems. Never throws for bad meshes.
+SurfaceCheck check_surface(const SurfaceMesh& mesh);
+
+//! CGAL PMP::does_self_intersect of a manifold triangle soup. \throw psm::TopologyError when the faces do not form a
+//! CGAL Surface_mesh.
+bool self_intersects(const std::vector<Vec3>& positions, const std::vector<std::array<std::int32_t, 3>>& triangles);
+
+//! Median and 95th percentile (degrees) of the dihedral angles (angle between the normals of the two faces of an
+//! edge: 0 = flat) over the interior edges with at least one end flagged in `seam` (#V), and over the others.
+struct DihedralStats {
+  double seam_median_deg = 0, seam_p95_deg = 0, rest_median_deg = 0, rest_p95_deg = 0;
+  std::int64_t seam_edges = 0, rest_edges = 0;
+};
+DihedralStats dihedral_stats(const SurfaceMesh& mesh, const std::vector<std::uint8_t>& seam);
+
+//! Area-weighted vertex normals (unit; zero for unreferenced vertices).
+std::vector<Vec3> area_weighted_normals(const std::vector<Vec3>& positions,
+                                        const std::vector<std::array<std::int32_t, 3>>& triangles);
+
+}  // namespace psm

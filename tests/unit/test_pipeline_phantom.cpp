@@ -1,0 +1,71 @@
+// The whole pipeline (`psmesh run`) on the bundled phantom, checked by modules independent of the stages that
+// produced the files: the assembled liver surface read back from its PLY and validated (closed, manifold, genus 0,
+// outward, no self-intersection: CGAL via the validation module and the tests' own CGAL oracle), close to the
+// segment stage's partial meshes, and the tet mesh read back from its Gmsh file with the tet quality module (no
+// inverted element, volume equal to the surface's).
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "export/ply.h"
+#include "export/volume_mesh_io.h"
+#include "stages/segment/rasterize.h"
+#include "stages/validate/surface_distance.h"
+#include "stages/validate/surface_validation.h"
+#include "stages/validate/tet_quality.h"
+#include "support/cgal_oracle.h"
+#include "support/test_support.h"
+
+using namespace psm;
+namespace fs = std::filesystem;
+
+TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet mesh", "[pipeline][stage]") {
+  const fs::path dir = test::fresh_dir("pipeline_phantom");
+  REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
+  const fs::path out = dir / "out";
+  const auto r = test::run_cli({"run", (dir / "sample" / "phantom.nii.gz").string(), "--seeds",
+                                (dir / "sample" / "liver_seeds.mrk.json").string(), "-o", out.string(),
+                                "--progress", "none"});
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const auto report = nlohmann::json::parse(test::read_file(out / "report.json"));
+  REQUIRE(report.at("stages").size() == 5);
+  const auto& organ = report.at("stages")[3].at("metrics").at("organs")[0];
+  WARN("phantom liver surface: path " << organ.at("path") << ", " << organ.at("triangles") << " triangles, "
+                                      << organ.at("volume_ml") << " mL vs partial meshes "
+                                      << organ.at("partial_meshes_volume_ml") << " mL, distance to them max "
+                                      << organ.at("distance_to_partial_meshes_mm").at("max") << " mm");
+
+  // The surface, read back: a valid organ surface by the validation module and by CGAL directly.
+  const PlyMesh ply = read_ply(out / "liver_surface.ply");
+  const SurfaceValidationReport v = validate_surface(ply.mesh);
+  INFO(nlohmann::json(v.problems()).dump());
+  CHECK(v.valid_organ_surface());
+  CHECK(v.genus == 0);
+  CHECK(v.components == 1);
+  CHECK_FALSE(test::cgal_self_intersects(ply.mesh.vertices_lps_mm, ply.mesh.triangles));
+  // Close to the segment stage's meshes: within 3 work voxels (0.9 mm) everywhere, a third of a voxel on average.
+  std::vector<SurfaceMesh> parts;
+  for (int k = 0; k < 4; ++k) parts.push_back(read_ply(out / "segment" / ("liver_" + std::to_string(k) + ".ply")).mesh);
+  const SurfaceDistance d = surface_distance(ply.mesh, parts, 0.5);
+  CHECK(d.max_mm < 2.7);
+  CHECK(d.mean_mm < 0.3);
+  const double surface_ml = enclosed_volume_mm3(ply.mesh) / 1000.0;
+  double parts_ml = 0.0;
+  for (const SurfaceMesh& p : parts) parts_ml += enclosed_volume_mm3(p) / 1000.0;
+  CHECK(surface_ml > parts_ml);            // the seams between the meshes are filled
+  CHECK(surface_ml < 1.08 * parts_ml);
+
+  // The tet mesh, read back from Gmsh 2.2: no inverted or flat element, radius-edge within 2, volume = surface's.
+  const TetMesh tets = read_msh22(out / "tet" / "liver.msh");
+  const TetQualityReport q = tet_quality_report(tets);
+  WARN("phantom liver tets: " << q.tet_count << ", min dihedral " << q.min_dihedral_deg.min << " deg, max radius-edge "
+                              << q.radius_edge_ratio.max);
+  CHECK(q.tet_count > 10000);
+  CHECK(q.inverted_count == 0);
+  CHECK(q.zero_volume_count == 0);
+  CHECK(q.radius_edge_ratio.max <= 2.0);
+  CHECK(q.total_volume_mm3 / 1000.0 == Approx(surface_ml).epsilon(0.005));
+  const BoundaryConformity b = check_boundary(tets, {ply.mesh}, 1e-4);
+  CHECK(b.conforming);
+}
