@@ -147,8 +147,10 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     r.partial_volume_sum_mm3 += enclosed_volume_mm3({"", p.vertices_lps_mm, p.triangles});
   }
   std::string reasons;
+  // Each path's reason, cut at 400 characters (a stitch reason lists every unpaired loop).
   auto note = [&](const char* path, const std::string& why) {
-    reasons += (reasons.empty() ? "" : " | ") + std::string(path) + ": " + why;
+    const std::string shown = why.size() > 400 ? why.substr(0, 400) + " ..." : why;
+    reasons += (reasons.empty() ? "" : " | ") + std::string(path) + ": " + shown;
   };
   bool done = false;
   if (meshes.size() == 1 && r.static_vertices == 0) {
@@ -186,12 +188,16 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
       }
     }
   }
-  if (!done && options.try_mask_surface) {
+  // The mask surface, closed by mask_closing_voxels and, while the result still has handles, by 2, 4 and 8 times
+  // that (tunnels through a leaky segmentation need more than a voxel or two to close).
+  for (const double factor : {1.0, 2.0, 4.0, 8.0}) {
+    if (done || !options.try_mask_surface) break;
+    const double closing_voxels = factor * options.mask_closing_voxels;
     try {
       MaskSurfaceResult ms = surface_from_union_mask(
           meshes, {.voxel_mm = options.mask_voxel_rel * options.voxel_mm,
                    .seam_gap_mm = options.mask_seam_gap_voxels * options.voxel_mm,
-                   .closing_mm = options.mask_closing_voxels * options.voxel_mm,
+                   .closing_mm = closing_voxels * options.voxel_mm,
                    .facet_size_rel = 1.0 / options.mask_voxel_rel,        // facets about one work voxel
                    .facet_distance_rel = 0.25 / options.mask_voxel_rel});  // within a quarter voxel of the level
       const SurfaceCheck c = check_surface(ms.surface);
@@ -199,13 +205,16 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
         r.surface = std::move(ms.surface);
         r.seam_vertices.clear();
         r.path = AssemblePath::MaskSurface;
+        r.mask_closing_voxels = closing_voxels;
         done = true;
       } else {
-        note("mask-surface", c.problems());
+        note("mask-surface", "closing " + std::to_string(closing_voxels) + " voxels: " + c.problems());
       }
     } catch (const TopologyError& e) {
       note("mask-surface", e.what());
+      break;
     }
+    if (options.mask_closing_voxels == 0.0) break;
   }
   if (!done)
     throw TopologyError("assemble_organ: organ '" + organ + "': no path gave a valid surface: " +

@@ -35,6 +35,7 @@ struct AssembleResult {
   std::int64_t seams = 0;                //!< stitch: loop pairs zipped
   std::int64_t stitched_triangles = 0;   //!< stitch: band triangles
   std::vector<std::int32_t> seam_vertices;  //!< into surface: stitch: loop vertices; union: corefinement vertices
+  double mask_closing_voxels = 0.0;      //!< mask-surface: the closing radius that gave a valid surface
   int smoothing_iterations = 0;          //!< stitch: seam relaxation iterations kept
   double smoothing_max_move_mm = 0.0;
   DihedralStats dihedral;                //!< seam vs rest, on the final surface

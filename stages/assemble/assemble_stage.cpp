@@ -1,5 +1,7 @@
 #include "stages/assemble/assemble_stage.h"
 
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include "export/ply.h"
@@ -63,9 +65,18 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
     ctx.output(stem + "_surface_mask.nii.gz");
 
     const double partial_ml = r.partial_volume_sum_mm3 / 1000.0;
+    if (std::abs(r.volume_mm3 / 1000.0 - partial_ml) > 0.1 * partial_ml) {
+      char text[256];
+      std::snprintf(text, sizeof text,
+                    "the %s surface (%s path) encloses %.1f mL against %.1f mL of its partial meshes; up to %.1f mm "
+                    "from them",
+                    organ.c_str(), assemble_path_name(r.path), r.volume_mm3 / 1000.0, partial_ml, to_parts.max_mm);
+      ctx.warn(text);
+    }
     organs.push_back({{"organ", organ},
                       {"path", assemble_path_name(r.path)},
                       {"fallback_reason", r.fallback_reason},
+                      {"mask_closing_voxels", r.mask_closing_voxels},
                       {"spheres", parts.size()},
                       {"static_vertices", r.static_vertices},
                       {"loops", r.loops},
