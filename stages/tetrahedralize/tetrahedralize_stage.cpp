@@ -8,6 +8,7 @@
 #include "pipeline/errors.h"
 #include "pipeline/pipeline_data.h"
 #include "pipeline/text.h"
+#include "stages/segment/intersection_guard.h"
 #include "stages/tetrahedralize/tetgen_mesh.h"
 #include "stages/validate/tet_quality.h"
 
@@ -37,7 +38,23 @@ void TetrahedralizeStage::check_preconditions(const PipelineData& data) const {
 }
 
 void TetrahedralizeStage::run(PipelineData& data, StageContext& ctx) const {
-  const TetrahedralizeOptions& options = data.config.tetrahedralize;
+  TetrahedralizeOptions options = data.config.tetrahedralize;
+  // One conforming mesh needs organ surfaces that do not cross; the assemble stage does not guarantee that between
+  // organs (its fallbacks grow each organ on its own), so crossing organs are meshed separately, with a warning.
+  // (Touching counts as crossing here: assemble never gives two organs identical triangles to share.)
+  if (options.multi_organ == MultiOrganMode::OneConformingMesh && data.surfaces.size() > 1) {
+    std::vector<GuardMesh> meshes;
+    for (const SurfaceMesh& s : data.surfaces) meshes.push_back({s.triangles, s.vertices_lps_mm});
+    const IntersectionQueryResult crossing =
+        find_intersecting_triangles(meshes, {.self = false, .between = true, .max_pairs = 1});
+    if (!crossing.pairs.empty()) {
+      const TrianglePair& p = crossing.pairs.front();
+      ctx.warn("the surfaces of " + data.surfaces[static_cast<std::size_t>(p.mesh_a)].organ + " and " +
+               data.surfaces[static_cast<std::size_t>(p.mesh_b)].organ +
+               " cross, so each organ gets its own tet mesh (tetrahedralize.multi_organ=separate)");
+      options.multi_organ = MultiOrganMode::SeparateMeshes;
+    }
+  }
   TetrahedralizeResult r = tetrahedralize(data.surfaces, options);
   ctx.progress().report(0.7);
   for (const std::string& w : r.warnings) ctx.warn(w);
@@ -85,6 +102,7 @@ void TetrahedralizeStage::run(PipelineData& data, StageContext& ctx) const {
   ctx.metric("tetgen_s", r.tetgen_seconds);
   ctx.metric("quality_target_met", r.quality_target_met);
   ctx.metric("tets", r.tet_count);
+  ctx.metric("multi_organ", options.multi_organ == MultiOrganMode::OneConformingMesh ? "conforming" : "separate");
   ctx.progress().report(1.0);
 }
 

@@ -69,3 +69,35 @@ TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet m
   const BoundaryConformity b = check_boundary(tets, {ply.mesh}, 1e-4);
   CHECK(b.conforming);
 }
+
+TEST_CASE("psmesh run on the phantom with liver and kidney: two valid surfaces, tet meshes that never fail",
+          "[pipeline][stage]") {
+  const fs::path dir = test::fresh_dir("pipeline_phantom_two");
+  REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
+  const fs::path out = dir / "out";
+  const auto r = test::run_cli({"run", (dir / "sample" / "phantom.nii.gz").string(), "--seeds",
+                                (dir / "sample" / "liver_seeds.mrk.json").string(),
+                                (dir / "sample" / "kidney_right_seeds.mrk.json").string(), "-o", out.string(),
+                                "--progress", "none"});
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const auto report = nlohmann::json::parse(test::read_file(out / "report.json"));
+  const auto& tet = report.at("stages")[4].at("metrics");
+  // The organs' surfaces are assembled one organ at a time and may cross (the mask fallback grows each on its own):
+  // then the stage meshes them separately and says so; otherwise one conforming mesh holds both regions.
+  const bool separate = tet.at("multi_organ") == "separate";
+  if (separate) CHECK_THAT(report.at("warnings").dump(), Catch::Contains("cross, so each organ gets its own tet mesh"));
+  for (const std::string organ : {"liver", "kidney_right"}) {
+    const PlyMesh ply = read_ply(out / (organ + "_surface.ply"));
+    const SurfaceValidationReport v = validate_surface(ply.mesh);
+    INFO(organ << ": " << nlohmann::json(v.problems()).dump());
+    CHECK(v.valid_organ_surface());
+    if (separate) {
+      const TetMesh tets = read_msh22(out / "tet" / (organ + ".msh"));
+      const TetQualityReport q = tet_quality_report(tets);
+      CHECK(q.inverted_count == 0);
+      CHECK(q.total_volume_mm3 == Approx(enclosed_volume_mm3(ply.mesh)).epsilon(0.005));
+    }
+  }
+  if (!separate) CHECK(fs::exists(out / "tet" / "organs.msh"));
+}
