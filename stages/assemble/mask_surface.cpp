@@ -145,9 +145,8 @@ std::int64_t keep_largest_component(SurfaceMesh& m) {
     }
     out.triangles.push_back(t);
   }
-  const std::int64_t isolated = 0;
   m = std::move(out);
-  return std::max<std::int64_t>(0, roots - 1) + isolated;
+  return std::max<std::int64_t>(0, roots - 1);
 }
 
 }  // namespace
