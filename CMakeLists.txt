@@ -15,6 +15,7 @@ option(PSMESH_STRICT "Treat warnings as errors" OFF)
 option(PSMESH_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(PSMESH_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(PSMESH_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(PSMESH_BUILD_DATA_TESTS "Build the tests on the real exams of ../shared/data (when the folder exists)" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(PsmeshTargetOptions)

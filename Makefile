@@ -22,14 +22,16 @@ demo: build
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
-# The same suite built with -fsanitize=address,undefined (CI runs it after `make test`).
+# The unit tests built with -fsanitize=address,undefined: every test except the end-to-end pipeline runs on the
+# phantom (ctest label e2e) and the real-exam tests, which `make test` runs. Run before landing a change; CI leaves it
+# out to stay under 30 minutes (a second build of everything takes 14 minutes on 2 cores).
 sanitize-test: deps
 	@cmake -S . -B $(ASAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Debug "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1" \
-	  -DPSMESH_SANITIZE=ON -DPSMESH_BUILD_BENCH=OFF >/dev/null
+	  -DPSMESH_SANITIZE=ON -DPSMESH_BUILD_BENCH=OFF -DPSMESH_BUILD_DATA_TESTS=OFF >/dev/null
 	@cmake --build $(ASAN_BUILD) -j $(JOBS)
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
 	  LSAN_OPTIONS=suppressions=$(CURDIR)/tests/sanitizers/lsan.supp:print_suppressions=0 \
-	  ctest --test-dir $(ASAN_BUILD) --output-on-failure -j $(JOBS)
+	  ctest --test-dir $(ASAN_BUILD) --output-on-failure -j $(JOBS) -LE e2e
 
 bench: build
 	$(BUILD)/bench/bench_preprocess --benchmark_counters_tabular=true

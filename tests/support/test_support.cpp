@@ -52,15 +52,6 @@ CliResult run_cli(const std::vector<std::string>& args) {
   return r;
 }
 
-std::filesystem::path data_dir() {
-  if (const char* env = std::getenv("PSMESH_DATA")) return env;
-#ifdef PSMESH_DATA_DIR
-  return PSMESH_DATA_DIR;
-#else
-  throw std::runtime_error("this test binary was built without PSMESH_DATA_DIR");
-#endif
-}
-
 std::string read_file(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);
   std::ostringstream s;

@@ -18,7 +18,7 @@ struct CliResult {
 //! Runs the built psmesh executable with `args` (no shell interpretation), capturing stdout and stderr.
 CliResult run_cli(const std::vector<std::string>& args);
 
-//! ../shared/data (compile-time PSMESH_DATA_DIR, or $PSMESH_DATA). Only the data test binary defines it.
+//! ../shared/data ($PSMESH_DATA, else the configured PSMESH_DATA_DIR). Defined in tests/data/ only.
 std::filesystem::path data_dir();
 
 //! Whole file as bytes.

@@ -40,8 +40,10 @@ const Fixture& fixture() {
     std::ofstream(x.seeds) << R"({"markups": [{"type": "Fiducial", "coordinateSystem": "LPS", "name": "organ_seeds",
       "controlPoints": [{"label": "a", "position": [0, 0, 14]}, {"label": "b", "position": [5, 3, 10]}]}]})";
     x.good_out = x.dir / "good";
-    const auto r = test::run_cli({"run", x.exam.string(), "--seeds", x.seeds.string(), "-o", x.good_out.string(),
-                                  "--quiet", "--preprocess.smooth.iterations", "1"});
+    // The good asset only has to exist: the stages up to preprocess make one in a second, where a whole run takes
+    // ten (and a minute under the sanitizers) in every one of these test processes.
+    const auto r = test::run_cli({"preprocess", x.exam.string(), "--seeds", x.seeds.string(), "-o",
+                                  x.good_out.string(), "--quiet", "--preprocess.smooth.iterations", "1"});
     if (r.exit_code != 0) FAIL("fixture run failed: " << r.err);
     x.good_hash = sha256_tree(x.good_out);
     return x;

@@ -19,7 +19,7 @@
 using namespace psm;
 namespace fs = std::filesystem;
 
-TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet mesh", "[pipeline][stage]") {
+TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet mesh", "[pipeline][stage][e2e]") {
   const fs::path dir = test::fresh_dir("pipeline_phantom");
   REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
   const fs::path out = dir / "out";
@@ -71,7 +71,7 @@ TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet m
 }
 
 TEST_CASE("psmesh run on the phantom with liver and kidney: two valid surfaces, tet meshes that never fail",
-          "[pipeline][stage]") {
+          "[pipeline][stage][e2e]") {
   const fs::path dir = test::fresh_dir("pipeline_phantom_two");
   REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
   const fs::path out = dir / "out";

@@ -33,7 +33,7 @@ nlohmann::json read_json(const fs::path& f) { return nlohmann::json::parse(test:
 
 }  // namespace
 
-TEST_CASE("segment stage: phantom liver, outputs and accuracy", "[segment][stage]") {
+TEST_CASE("segment stage: phantom liver, outputs and accuracy", "[segment][stage][e2e]") {
   const fs::path out = test::fresh_dir("segment_stage_liver") / "out";
   const auto r = test::run_cli({"segment", (phantom_dir("liver") / "phantom.nii.gz").string(), "--seeds",
                                 (phantom_dir("liver") / "liver_seeds.mrk.json").string(), "-o", out.string(),
@@ -101,7 +101,7 @@ TEST_CASE("segment stage: phantom liver, outputs and accuracy", "[segment][stage
   CHECK(nlohmann::json::parse(e.out).at("dice").get<double>() == Approx(m.dice).epsilon(1e-12));
 }
 
-TEST_CASE("segment stage: two organs in one run stay separate", "[segment][stage]") {
+TEST_CASE("segment stage: two organs in one run stay separate", "[segment][stage][e2e]") {
   const fs::path out = test::fresh_dir("segment_stage_two") / "out";
   const auto r = test::run_cli({"segment", (phantom_dir("two") / "phantom.nii.gz").string(), "--seeds",
                                 (phantom_dir("two") / "liver_seeds.mrk.json").string(), "--seeds",
