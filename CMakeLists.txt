@@ -28,6 +28,8 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
+find_package(TinyGLTF REQUIRED)  # Debian libtinygltf-dev (built without Draco)
+find_package(draco REQUIRED)     # Debian libdraco-dev
 # CHOLMOD (SuiteSparse, Debian libsuitesparse-dev): the direct_cholmod method of the Laplacian solver.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
@@ -53,7 +55,7 @@ psmesh_target_options(psmesh_lib)
 target_include_directories(psmesh_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(psmesh_lib
   PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen Threads::Threads
-  PRIVATE psmesh_itk CGAL::CGAL ${ITK_LIBRARIES} ZLIB::ZLIB)
+  PRIVATE psmesh_itk CGAL::CGAL ${ITK_LIBRARIES} ZLIB::ZLIB TinyGLTF::TinyGLTF draco::draco)
 target_include_directories(psmesh_lib SYSTEM PRIVATE ${CHOLMOD_INCLUDE_DIR})
 target_link_libraries(psmesh_lib PRIVATE ${CHOLMOD_LIBRARY})
 target_include_directories(psmesh_lib SYSTEM PRIVATE ${TETGEN_INCLUDE_DIR})
@@ -63,6 +65,7 @@ add_subdirectory(pipeline)
 add_subdirectory(stages)
 add_subdirectory(samples)
 add_subdirectory(export)
+add_subdirectory(simulator_adapters)
 
 add_executable(psmesh pipeline/cli/main.cpp)
 psmesh_target_options(psmesh)

@@ -1,6 +1,8 @@
 // Binary little-endian PLY writer/reader for SurfaceMesh + per-vertex labels (see ply.h).
 #include "export/ply.h"
 
+#include "export/atomic_file.h"
+
 #include <bit>
 #include <cstring>
 #include <fstream>
@@ -59,16 +61,7 @@ void write_ply(const PlyMesh& ply, const std::filesystem::path& file) {
     put<std::uint8_t>(out, 3);
     for (std::int32_t v : t) put<std::int32_t>(out, v);
   }
-  const std::filesystem::path tmp = file.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    f.write(out.data(), static_cast<std::streamsize>(out.size()));
-    f.close();
-    if (!f) throw OutputError("cannot write " + tmp.string());
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, file, ec);
-  if (ec) throw OutputError("cannot rename " + tmp.string() + " to " + file.string() + ": " + ec.message());
+  write_file_atomically(out, file);
 }
 
 PlyMesh read_ply(const std::filesystem::path& file) {

@@ -49,6 +49,7 @@ std::vector<ParamGroup> Config::groups() {
       {"segment.iteration", "time step, convergence, inter-mesh test, threads", segment.deform.iteration.params()},
       {"assemble", "one watertight surface per organ: stitching, seam relaxation, union fallback", assemble.params()},
       {"tetrahedralize", "TetGen volumetric meshes: quality bounds, size, multi-organ mode", tetrahedralize.params()},
+      {"export", "the asset folder: glTF/Draco, surfaces, volume formats, SOFA scene, manifest", export_.params()},
       {"output", "intermediate files written into the output folder", output.params()},
   };
 }

@@ -10,6 +10,7 @@
 #include "pipeline/output_options.h"
 #include "pipeline/params.h"
 #include "stages/assemble/assemble_options.h"
+#include "stages/export/export_options.h"
 #include "stages/ingest/ingest_options.h"
 #include "stages/preprocess/preprocess_options.h"
 #include "stages/tetrahedralize/tetrahedralize_options.h"
@@ -23,6 +24,7 @@ struct Config {
   SegmentOptions segment;
   AssembleOptions assemble;
   TetrahedralizeOptions tetrahedralize;
+  ExportOptions export_;  //!< group "export" (a C++ keyword, hence the underscore)
   OutputOptions output;
 
   //! Parameter groups bound to this object's fields ("ingest", "preprocess.crop", ...). Rebuild after copying.

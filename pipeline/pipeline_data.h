@@ -19,6 +19,7 @@ struct PipelineInputs {
   std::vector<std::string> seed_args;           //!< "organ:x,y,z"
   Frame seed_arg_frame = Frame::LPS;            //!< frame of seed_args (and of CSV rows without a frame)
   std::optional<std::string> organ;             //!< overrides the organ name of seed files
+  std::string exam_sha256;                      //!< of the exam file or folder (sha256_file / sha256_tree), set by the caller
 };
 
 struct PipelineData {

@@ -9,8 +9,9 @@ PACKAGES=(
   libdraco-dev catch2
   # chosen additions
   libcli11-dev nlohmann-json3-dev libtbb-dev libbenchmark-dev zlib1g-dev libsuitesparse-dev
-  # independent readers for the volume-mesh writers' tests
-  python3-meshio gmsh
+  # independent readers and real clients for the export tests: meshio, gmsh, TetGen's own reader, Bullet soft
+  # bodies, CalculiX, a JSON Schema validator, and Chromium for three.js (npm packages: tests/clients, below)
+  python3-meshio gmsh tetgen libbullet-dev calculix-ccx python3-jsonschema chromium
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -18,10 +19,26 @@ for p in "${PACKAGES[@]}"; do
 done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#PACKAGES[@]} packages are installed"
-  exit 0
+else
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  echo "install-deps: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-SUDO=""
-[ "$(id -u)" -eq 0 ] || SUDO=sudo
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -qq
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+# npm clients of the glTF tests (Khronos glTF validator, three.js, playwright-core driving Debian's chromium), exact
+# versions from tests/clients/package-lock.json; needs Node.js >= 18 (the machine's node, or Debian nodejs + npm).
+clients="$(cd "$(dirname "$0")/.." && pwd)/tests/clients"
+if [ "$clients/node_modules/.package-lock.json" -nt "$clients/package-lock.json" ]; then
+  echo "install-deps: npm clients are installed"
+else
+  if ! command -v npm >/dev/null; then
+    SUDO=""
+    [ "$(id -u)" -eq 0 ] || SUDO=sudo
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends nodejs npm
+  fi
+  echo "install-deps: npm ci in tests/clients"
+  npm ci --prefix "$clients" --no-audit --no-fund --loglevel=error
+fi

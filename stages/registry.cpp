@@ -2,6 +2,7 @@
 
 #include "pipeline/errors.h"
 #include "stages/assemble/assemble_stage.h"
+#include "stages/export/export_stage.h"
 #include "stages/ingest/ingest_stage.h"
 #include "stages/preprocess/preprocess_stage.h"
 #include "stages/segment/segment_stage.h"
@@ -16,6 +17,7 @@ std::vector<std::unique_ptr<Stage>> pipeline_stages() {
   s.push_back(std::make_unique<SegmentStage>());
   s.push_back(std::make_unique<AssembleStage>());
   s.push_back(std::make_unique<TetrahedralizeStage>());
+  s.push_back(std::make_unique<ExportStage>());
   return s;
 }
 

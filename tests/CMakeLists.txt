@@ -3,10 +3,14 @@ include(Catch)
 
 # Catch's main and the shared fixtures, compiled once for both test programs.
 add_library(psmesh_test_support OBJECT main.cpp support/test_support.cpp support/synthetic_volumes.cpp
-  support/cgal_oracle.cpp support/contact_fixtures.cpp)
+  support/cgal_oracle.cpp support/contact_fixtures.cpp support/bullet_client.cpp)
 psmesh_target_options(psmesh_test_support)
-target_link_libraries(psmesh_test_support PUBLIC psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES})
+target_link_libraries(psmesh_test_support PUBLIC psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES} TinyGLTF::TinyGLTF
+  draco::draco)
 target_include_directories(psmesh_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# Bullet soft bodies (Debian libbullet-dev) load the exported tet meshes in test_volume_solvers.cpp.
+target_include_directories(psmesh_test_support SYSTEM PUBLIC /usr/include/bullet)
+target_link_libraries(psmesh_test_support PUBLIC BulletSoftBody BulletDynamics BulletCollision LinearMath)
 target_compile_definitions(psmesh_test_support PUBLIC
   PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
   PSMESH_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")

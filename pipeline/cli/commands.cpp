@@ -48,10 +48,19 @@ void run_pipeline_command(const PipelineCommand& command) {
   std::vector<const Stage*> stages;
   for (const auto& s : owned) stages.push_back(s.get());
 
+  // Inputs are hashed before the run: the export stage writes the exam's hash into the glTF and asset.json.
+  // A missing or unreadable exam is left to the ingest stage, which names the problem with its own exit code.
+  std::vector<InputRecord> inputs;
+  try {
+    inputs.push_back(describe_input("exam", data.inputs.exam));
+    data.inputs.exam_sha256 = inputs.back().sha256;
+  } catch (const std::exception&) {
+    inputs.clear();
+  }
   RunReport run;
   run_stages(stages, data, out.staging_dir(), console, cancel_flag(), run);
 
-  std::vector<InputRecord> inputs{describe_input("exam", data.inputs.exam)};
+  if (inputs.empty()) inputs.push_back(describe_input("exam", data.inputs.exam));
   for (const auto& f : data.inputs.seed_files) inputs.push_back(describe_input("seeds", f));
   for (const auto& f : command.config_files) inputs.push_back(describe_input("config", f));
   nlohmann::json cmd = {{"argv", command.argv}, {"seed_args", data.inputs.seed_args},

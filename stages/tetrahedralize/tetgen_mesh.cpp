@@ -20,6 +20,8 @@
 
 #include "stages/tetrahedralize/tetgen_mesh.h"
 
+#include "stages/tetrahedralize/capped_slivers.h"
+
 #include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -413,11 +415,14 @@ RunOutput run_tetgen(const Plc& plc, const std::string& switches, bool verbose, 
   return ro;
 }
 
-void measure(TetMeshPart& p, double volume_bound) {
+void measure(TetMeshPart& p, double volume_bound, double min_dihedral_deg) {
   const TetQualityReport q = tet_quality_report(p.mesh);
   p.tets_over_volume_bound = 0;
-  if (volume_bound > 0)
-    for (const TetElementQuality& e : tet_mesh_quality(p.mesh)) p.tets_over_volume_bound += e.volume_mm3 > volume_bound * (1 + 1e-9);
+  p.tets_below_min_dihedral = 0;
+  for (const TetElementQuality& e : tet_mesh_quality(p.mesh)) {
+    if (volume_bound > 0) p.tets_over_volume_bound += e.volume_mm3 > volume_bound * (1 + 1e-9);
+    p.tets_below_min_dihedral += e.min_dihedral_deg < min_dihedral_deg;
+  }
   p.min_dihedral_deg = q.min_dihedral_deg.min;
   p.max_dihedral_deg = q.max_dihedral_deg.max;
   p.max_radius_edge_ratio = q.radius_edge_ratio.max;
@@ -493,7 +498,7 @@ TetrahedralizeResult tetrahedralize(const std::vector<SurfaceMesh>& organs, cons
     RunOutput run = run_tetgen(plc, switches, options.verbose, who);
     res.tetgen_seconds += run.seconds;
     ++res.runs;
-    measure(run.part, res.volume_bound_mm3);
+    measure(run.part, res.volume_bound_mm3, options.min_dihedral_deg);
     std::string used = switches;
     const auto missed = [&](const TetMeshPart& p) {
       return p.min_dihedral_deg < options.min_dihedral_deg || p.max_radius_edge_ratio > options.max_radius_edge_ratio;
@@ -505,7 +510,7 @@ TetrahedralizeResult tetrahedralize(const std::vector<SurfaceMesh>& organs, cons
       RunOutput again = run_tetgen(plc, sw2, options.verbose, who);
       res.tetgen_seconds += again.seconds;
       ++res.runs;
-      measure(again.part, res.volume_bound_mm3);
+      measure(again.part, res.volume_bound_mm3, options.min_dihedral_deg);
       const bool better = again.part.min_dihedral_deg > run.part.min_dihedral_deg;
       std::ostringstream w;
       w << who << ": improvement pass (-" << sw2 << "): min dihedral " << again.part.min_dihedral_deg << " deg vs "
@@ -514,6 +519,50 @@ TetrahedralizeResult tetrahedralize(const std::vector<SurfaceMesh>& organs, cons
       if (better) {
         run = std::move(again);
         used = sw2;
+      }
+    }
+    // Slivers (capped_slivers.h): smooth interior vertices; while still under the target, split the surface edges
+    // under the bad tets that lie on the surface and mesh again. The best run (by min dihedral) is kept.
+    if (options.min_dihedral_deg > 0) {
+      Plc split_plc = plc;
+      RunOutput current = std::move(run);
+      bool have_best = false;
+      for (int round = 0;; ++round) {
+        if (options.smooth_slivers && current.part.min_dihedral_deg < options.min_dihedral_deg) {
+          const SliverSmoothingResult sm =
+              smooth_sliver_vertices(current.part.mesh, current.part.boundary_faces, options.min_dihedral_deg,
+                                     options.max_radius_edge_ratio);
+          res.sliver_vertices_moved += sm.vertices_moved;
+          measure(current.part, res.volume_bound_mm3, options.min_dihedral_deg);
+        }
+        const bool better = !have_best || (current.part.min_dihedral_deg > run.part.min_dihedral_deg &&
+                                           current.part.max_radius_edge_ratio <=
+                                               std::max(options.max_radius_edge_ratio, run.part.max_radius_edge_ratio));
+        const double current_min = current.part.min_dihedral_deg;
+        std::vector<std::array<Vec3, 2>> edges;
+        if (round < options.capped_sliver_rounds && options.preserve_boundary && current_min < options.min_dihedral_deg)
+          edges = capped_sliver_edges(current.part.mesh, current.part.boundary_faces, options.min_dihedral_deg);
+        if (better) {
+          run = std::move(current);
+          have_best = true;
+        }
+        if (edges.empty()) break;
+        const std::size_t n = split_surface_edges(split_plc.points, split_plc.facets, split_plc.facet_organ, edges);
+        if (n == 0) break;
+        res.capped_sliver_edges_split += n;
+        const std::size_t old_points = split_plc.point_organs.size();
+        split_plc.point_organs.resize(split_plc.points.size());
+        for (std::size_t f = 0; f < split_plc.facets.size(); ++f)
+          for (std::int32_t v : split_plc.facets[f]) {
+            auto& po = split_plc.point_organs[static_cast<std::size_t>(v)];
+            if (static_cast<std::size_t>(v) >= old_points &&
+                std::find(po.begin(), po.end(), split_plc.facet_organ[f]) == po.end())
+              po.push_back(split_plc.facet_organ[f]);
+          }
+        current = run_tetgen(split_plc, used, options.verbose, who);
+        res.tetgen_seconds += current.seconds;
+        ++res.runs;
+        measure(current.part, res.volume_bound_mm3, options.min_dihedral_deg);
       }
     }
     res.switches = used;
@@ -530,7 +579,8 @@ TetrahedralizeResult tetrahedralize(const std::vector<SurfaceMesh>& organs, cons
       res.quality_target_met = false;
       std::ostringstream w;
       w << who << ": quality target missed: min dihedral " << run.part.min_dihedral_deg << " deg (target "
-        << options.min_dihedral_deg << "), max radius-edge ratio " << run.part.max_radius_edge_ratio << " (target "
+        << options.min_dihedral_deg << "; " << run.part.tets_below_min_dihedral << " of " << run.part.mesh.tets.size()
+        << " tets below it), max radius-edge ratio " << run.part.max_radius_edge_ratio << " (target "
         << options.max_radius_edge_ratio << ")";
       res.warnings.push_back(w.str());
     }

@@ -20,6 +20,7 @@ struct TetMeshPart {
   //! Measured by tet_quality_report (independent of TetGen's statistics).
   double min_dihedral_deg = 0, max_dihedral_deg = 0, max_radius_edge_ratio = 0;
   std::size_t inverted_tets = 0, zero_volume_tets = 0;
+  std::size_t tets_below_min_dihedral = 0;  //!< tets whose smallest dihedral angle is under the options' target
   //! Tets larger than the volume bound (max_tet_volume_mm3 / target_edge_mm), 0 without one. With preserve_boundary
   //! TetGen 1.5 leaves some (it rejects refinement points that would encroach the kept surface): a warning says so.
   std::size_t tets_over_volume_bound = 0;
@@ -34,7 +35,9 @@ struct TetrahedralizeResult {
   std::size_t unclaimed_tets_dropped = 0;       //!< tets enclosed between organs, reached by no seed, removed
   std::string switches;                         //!< TetGen switches of the kept run
   double tetgen_seconds = 0;                    //!< wall time inside tetrahedralize() calls, all runs
-  int runs = 0;                                 //!< TetGen calls (2 per mesh when the improvement pass ran)
+  int runs = 0;                                 //!< TetGen calls (improvement pass and capped-sliver rounds included)
+  std::size_t capped_sliver_edges_split = 0;    //!< surface edges split under capped slivers, all rounds
+  std::size_t sliver_vertices_moved = 0;        //!< interior vertices moved by smooth_sliver_vertices
   bool quality_target_met = true;               //!< every part: min dihedral >= target, radius-edge <= target
   double volume_bound_mm3 = 0;                  //!< the -a bound used, 0 = none
   std::vector<std::string> warnings;            //!< quality target or volume bound missed, with the numbers

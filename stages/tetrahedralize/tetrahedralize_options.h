@@ -39,6 +39,14 @@ struct TetrahedralizeOptions {
   //! (by min dihedral angle). Off by default: it doubles the TetGen time and on the 50k-triangle sphere benchmark it did
   //! not raise the min dihedral angle.
   bool improve_if_missed = false;
+  //! With preserve_boundary, while the min dihedral target is missed: split the surface edge under every capped
+  //! sliver (a bad tet with two faces on the surface, capped_slivers.h) at its midpoint and mesh again, this many
+  //! times at most, keeping the best run. The surface geometry is unchanged (the midpoints lie on it); the tet
+  //! boundary gains the split triangles.
+  int capped_sliver_rounds = 2;
+  //! Then, if the target is still missed, move the interior vertices of the remaining bad tets to raise their
+  //! smallest dihedral angle (smooth_sliver_vertices; boundary and contact vertices stay where they are).
+  bool smooth_slivers = true;
 
   std::vector<Param> params() {
     return {real("max_radius_edge_ratio", max_radius_edge_ratio, 1.0, 100.0, "",
@@ -55,7 +63,12 @@ struct TetrahedralizeOptions {
             flag("verbose", verbose, "show TetGen's own output"),
             integer("optimisation_level", optimisation_level, 0, 10, "", "TetGen mesh optimisation level (-O)"),
             flag("improve_if_missed", improve_if_missed,
-                 "mesh again at optimisation level 10 when the quality target is missed")};
+                 "mesh again at optimisation level 10 when the quality target is missed"),
+            integer("capped_sliver_rounds", capped_sliver_rounds, 0, 10, "",
+                    "times to split surface edges under flat boundary tets and mesh again while the dihedral "
+                    "target is missed"),
+            flag("smooth_slivers", smooth_slivers,
+                 "move interior vertices of tets under the dihedral target to raise it (boundary kept)")};
   }
 };
 

@@ -93,6 +93,7 @@ void TetrahedralizeStage::run(PipelineData& data, StageContext& ctx) const {
                      {"vertices", mesh.vertices_lps_mm.size()},
                      {"tets", mesh.tets.size()},
                      {"contact_faces", part.contact_faces},
+                     {"tets_below_min_dihedral", part.tets_below_min_dihedral},
                      {"quality", to_json(q)},
                      {"boundary", boundary_json(b)}});
     data.tet_meshes.push_back(std::move(part.mesh));
@@ -100,6 +101,9 @@ void TetrahedralizeStage::run(PipelineData& data, StageContext& ctx) const {
   ctx.metric("parts", parts);
   ctx.metric("switches", r.switches);
   ctx.metric("tetgen_s", r.tetgen_seconds);
+  ctx.metric("tetgen_runs", r.runs);
+  ctx.metric("capped_sliver_edges_split", r.capped_sliver_edges_split);
+  ctx.metric("sliver_vertices_moved", r.sliver_vertices_moved);
   ctx.metric("quality_target_met", r.quality_target_met);
   ctx.metric("tets", r.tet_count);
   ctx.metric("multi_organ", options.multi_organ == MultiOrganMode::OneConformingMesh ? "conforming" : "separate");

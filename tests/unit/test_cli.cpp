@@ -60,8 +60,9 @@ TEST_CASE("psmesh run writes the work volume, seeds and a traceable report.json"
                                 "--preprocess.crop.margin_mm", "6", "--progress", "lines"});
   INFO(r.err);
   REQUIRE(r.exit_code == 0);
-  REQUIRE_THAT(r.err, Catch::Contains("[1/5] ingest") && Catch::Contains("[2/5] preprocess") &&
-                          Catch::Contains("[3/5] segment") && Catch::Contains("[4/5] assemble") && Catch::Contains("[5/5] tetrahedralize"));
+  REQUIRE_THAT(r.err, Catch::Contains("[1/6] ingest") && Catch::Contains("[2/6] preprocess") &&
+                          Catch::Contains("[3/6] segment") && Catch::Contains("[4/6] assemble") &&
+                          Catch::Contains("[5/6] tetrahedralize") && Catch::Contains("[6/6] export"));
   REQUIRE(fs::exists(out / "work_volume.nrrd"));
   REQUIRE(fs::exists(out / "seeds" / "liver_seeds.mrk.json"));
   std::ifstream in(out / "report.json");
@@ -73,7 +74,9 @@ TEST_CASE("psmesh run writes the work volume, seeds and a traceable report.json"
   REQUIRE(report["parameters"]["preprocess"]["smooth"]["iterations"] == 2);   // from the file
   REQUIRE(report["parameters"]["preprocess"]["crop"]["margin_mm"] == 6.0);    // from the command line
   REQUIRE(report["software"]["itk"] == "5.2.1");
-  REQUIRE(report["stages"].size() == 5);
+  REQUIRE(report["stages"].size() == 6);
+  REQUIRE(fs::exists(out / "organs.glb"));
+  REQUIRE(fs::exists(out / "asset.json"));
   REQUIRE(fs::exists(out / "liver_mask.nii.gz"));
   REQUIRE(fs::exists(out / "liver_surface.ply"));
   REQUIRE(report["stages"][3]["metrics"]["organs"][0]["validation"]["closed"] == true);

@@ -29,7 +29,7 @@ TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet m
   INFO(r.err);
   REQUIRE(r.exit_code == 0);
   const auto report = nlohmann::json::parse(test::read_file(out / "report.json"));
-  REQUIRE(report.at("stages").size() == 5);
+  REQUIRE(report.at("stages").size() == 6);
   const auto& organ = report.at("stages")[3].at("metrics").at("organs")[0];
   WARN("phantom liver surface: path " << organ.at("path") << ", " << organ.at("triangles") << " triangles, "
                                       << organ.at("volume_ml") << " mL vs partial meshes "

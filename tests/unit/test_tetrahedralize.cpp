@@ -323,6 +323,8 @@ TEST_CASE("a missed quality target is flagged with the measured numbers", "[tetg
   const SurfaceMesh s = icosphere(3, 20.0, {0, 0, 0}, "heart");
   TetrahedralizeOptions o;
   o.min_dihedral_deg = 16.0;  // beyond what TetGen's refinement reaches next to a kept icosphere surface
+  o.capped_sliver_rounds = 0;  // TetGen alone (the sliver passes reach 16 deg here: tested below)
+  o.smooth_slivers = false;
   const TetrahedralizeResult r = tetrahedralize({s}, o);
   const TetQualityReport q = tet_quality_report(r.parts.at(0).mesh);
   INFO("measured min dihedral " << q.min_dihedral_deg.min << ", max radius-edge " << q.radius_edge_ratio.max);
@@ -332,7 +334,8 @@ TEST_CASE("a missed quality target is flagged with the measured numbers", "[tetg
   CHECK_FALSE(r.quality_target_met);
   REQUIRE(r.warnings.size() == 1);
   CHECK(r.warnings[0].find("quality target missed: min dihedral") != std::string::npos);
-  CHECK(r.warnings[0].find("(target 16)") != std::string::npos);
+  CHECK(r.warnings[0].find("(target 16; ") != std::string::npos);
+  CHECK(r.warnings[0].find(" tets below it)") != std::string::npos);
   CHECK(r.runs == 1);
   // The optional improvement pass (optimisation level 10) runs once more and says what it gave.
   o.improve_if_missed = true;
@@ -342,6 +345,14 @@ TEST_CASE("a missed quality target is flagged with the measured numbers", "[tetg
   for (const std::string& w : r2.warnings) reported = reported || w.find("improvement pass (-pYq1.5/16AO10z)") != std::string::npos;
   CHECK(reported);
   CHECK(r2.parts[0].min_dihedral_deg >= r.parts[0].min_dihedral_deg);
+  // The default sliver passes (smoothing the interior, splitting surface edges under flat boundary tets).
+  TetrahedralizeOptions with_passes;
+  with_passes.min_dihedral_deg = 16.0;
+  const TetrahedralizeResult r3 = tetrahedralize({s}, with_passes);
+  INFO("with the sliver passes: min dihedral " << r3.parts[0].min_dihedral_deg << " in " << r3.runs << " runs");
+  CHECK(r3.parts[0].min_dihedral_deg > r.parts[0].min_dihedral_deg);
+  CHECK(r3.quality_target_met == (r3.parts[0].min_dihedral_deg >= 16.0 && r3.parts[0].max_radius_edge_ratio <= 1.5));
+  CHECK(check_boundary(r3.parts[0].mesh, {s}, 1e-6).conforming);
 }
 
 TEST_CASE("TetGen failures become psm errors that say what is wrong; no TetGen chatter on stdout", "[tetgen]") {

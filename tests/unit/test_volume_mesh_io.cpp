@@ -1,6 +1,6 @@
 // Volumetric writers (export/volume_mesh_io.h) read back by independent tools: meshio (Debian python3-meshio, run with
 // /usr/bin/python3, computing volume and dihedral angles with numpy) and gmsh (its own reader, MeshVolume and
-// AnalyseMeshQuality plugins). Those tests WARN and return when the tool is absent.
+// AnalyseMeshQuality plugins). A missing tool fails the test with the Debian package to install.
 #include <sys/wait.h>
 
 #include <catch2/catch.hpp>
@@ -28,8 +28,8 @@ fs::path tmp_dir(const std::string& name) {
   return d;
 }
 
-//! n^3 Kuhn-subdivided cubes of edge h (6 tets each), interior vertices jittered by up to 0.15 h (deterministic), region
-//! 0 for x < n h / 2, else 1: a mesh with varied angles and an organ interface.
+//! n^3 Kuhn-subdivided cubes of edge h (6 tets each), interior vertices jittered by up to 0.15 h (deterministic),
+//! region 0 for x < n h / 2, else 1: a mesh with varied angles and an organ interface.
 TetMesh kuhn_grid(int n, double h) {
   TetMesh m;
   m.organs = {"liver", "right kidney"};
@@ -182,10 +182,7 @@ TEST_CASE("writers reject bad meshes and unwritable paths", "[tetio]") {
 }
 
 TEST_CASE("meshio reads .msh, .vtk and .vtu with the C++ counts, volume and dihedral extremes", "[tetio]") {
-  if (!have_meshio()) {
-    WARN("SKIPPED: /usr/bin/python3 with meshio and numpy not found (Debian python3-meshio)");
-    return;
-  }
+  if (!have_meshio()) FAIL("/usr/bin/python3 with meshio and numpy not found: apt-get install python3-meshio");
   const TetMesh m = kuhn_grid(4, 7.5);
   const fs::path d = tmp_dir("meshio");
   write_msh22(m, d / "m.msh");
@@ -196,7 +193,8 @@ TEST_CASE("meshio reads .msh, .vtk and .vtu with the C++ counts, volume and dihe
   compare_with_meshio(m, d / "m.vtu", d, "region");
   // The cell array min_dihedral_deg as meshio sees it equals the quality module's per-tet value.
   const fs::path s = d / "cells.py";
-  std::ofstream(s) << "import sys, meshio\nm = meshio.read(sys.argv[1])\nprint('%.12g' % min(m.cell_data['min_dihedral_deg'][0]))\n";
+  std::ofstream(s)
+      << "import sys, meshio\nm = meshio.read(sys.argv[1])\nprint('%.12g' % min(m.cell_data['min_dihedral_deg'][0]))\n";
   for (const char* f : {"m.vtk", "m.vtu"}) {
     const auto [rc, out] = run("/usr/bin/python3 " + s.string() + " " + (d / f).string() + " 2>&1");
     INFO(out);
@@ -206,10 +204,7 @@ TEST_CASE("meshio reads .msh, .vtk and .vtu with the C++ counts, volume and dihe
 }
 
 TEST_CASE("gmsh reads the .msh: element count, volume per physical group, positive Jacobians", "[tetio]") {
-  if (!have_gmsh()) {
-    WARN("SKIPPED: gmsh not found (Debian gmsh)");
-    return;
-  }
+  if (!have_gmsh()) FAIL("gmsh not found: apt-get install gmsh");
   const TetMesh m = kuhn_grid(4, 7.5);
   const TetQualityReport q = tet_quality_report(m);
   const fs::path d = tmp_dir("gmsh");
@@ -243,7 +238,8 @@ TEST_CASE("gmsh reads the .msh: element count, volume per physical group, positi
   CHECK(std::stod(mt[1]) == Approx(6 * q.volume_mm3.min).epsilon(5e-3));  // printed with 3 significant digits
   CHECK(std::stod(mt[1]) > 0);
   // gmsh's own VTK of the mesh it read, measured by meshio + numpy: the same worst dihedral angle.
-  if (have_meshio()) {
+  {
+    if (!have_meshio()) FAIL("/usr/bin/python3 with meshio and numpy not found: apt-get install python3-meshio");
     const nlohmann::json j = meshio_summary(d / "gmsh_out.vtk", d);
     CHECK(j["tets"] == m.tets.size());
     CHECK(j["min_dihedral"].get<double>() == Approx(q.min_dihedral_deg.min).margin(1e-6));
