@@ -149,6 +149,52 @@ std::int64_t keep_largest_component(SurfaceMesh& m) {
   return std::max<std::int64_t>(0, roots - 1);
 }
 
+//! Closes `mask` and fills its cavities, blurs it and meshes its 0.5 level inside the sphere around [lo, hi] (LPS mm)
+//! grown by `margin`; fills result.surface (largest component, outward) and result.components_dropped.
+void mesh_mask(Mask& mask, const MaskSurfaceOptions& o, const Vec3& lo, const Vec3& hi, double margin,
+               MaskSurfaceResult& result) {
+  const Grid& grid = mask.grid;
+  const double h = std::min({grid.spacing_mm[0], grid.spacing_mm[1], grid.spacing_mm[2]});
+  close_and_fill(mask, o.closing_mm);
+  Volume field(grid, 0.0f);
+  for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = mask.voxels[i] ? 1.0f : 0.0f;
+  blur(field, o.blur_sigma_voxels);
+
+  const std::function<double(const K::Point_3&)> f = [&](const K::Point_3& p) {
+    const Vec3 ijk = grid.lps_to_index({p.x(), p.y(), p.z()});
+    if (!grid.contains_index(ijk)) return 0.5;
+    return 0.5 - static_cast<double>(sample_trilinear(field, ijk));
+  };
+  const Vec3 c = 0.5 * (lo + hi);
+  const double radius = 0.5 * norm(hi - lo) + margin;
+  const Domain domain = Domain::create_implicit_mesh_domain(
+      f, K::Sphere_3(K::Point_3(c[0], c[1], c[2]), radius * radius), CGAL::parameters::relative_error_bound = 1e-6);
+  namespace p = CGAL::parameters;
+  const Criteria criteria(p::facet_angle = o.facet_angle_deg, p::facet_size = o.facet_size_rel * h,
+                          p::facet_distance = o.facet_distance_rel * h, p::cell_radius_edge_ratio = 3.0);
+  const C3t3 c3t3 = CGAL::make_mesh_3<C3t3>(domain, criteria, p::no_perturb(), p::no_exude(), p::no_lloyd(),
+                                            p::no_odt(), p::manifold());
+  CGAL::Surface_mesh<K::Point_3> sm;
+  CGAL::facets_in_complex_3_to_triangle_mesh(c3t3, sm);
+  SurfaceMesh& s = result.surface;
+  std::vector<std::int32_t> index(sm.number_of_vertices(), -1);
+  for (auto v : sm.vertices()) {
+    index[v.idx()] = static_cast<std::int32_t>(s.vertices_lps_mm.size());
+    const auto& p = sm.point(v);
+    s.vertices_lps_mm.push_back(Vec3{p.x(), p.y(), p.z()});
+  }
+  for (auto fc : sm.faces()) {
+    std::array<std::int32_t, 3> t{};
+    int k = 0;
+    for (auto v : CGAL::vertices_around_face(sm.halfedge(fc), sm)) t[k++] = index[v.idx()];
+    s.triangles.push_back(t);
+  }
+  if (s.triangles.empty()) throw TopologyError("mask surface: the surface mesher produced no facet");
+  result.components_dropped = keep_largest_component(s);
+  if (enclosed_volume_mm3(s) < 0.0)
+    for (auto& t : s.triangles) std::swap(t[1], t[2]);
+}
+
 }  // namespace
 
 MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& o) {
@@ -178,45 +224,31 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   MaskSurfaceResult result;
   result.mask_voxels = om.union_voxels + om.seam_voxels;
   if (result.mask_voxels == 0) throw TopologyError("surface_from_union_mask: the union mask is empty");
-  close_and_fill(om.mask, o.closing_mm);
-  Volume field(grid, 0.0f);
-  for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = om.mask.voxels[i] ? 1.0f : 0.0f;
-  blur(field, o.blur_sigma_voxels);
+  mesh_mask(om.mask, o, lo, hi, margin, result);
+  return result;
+}
 
-  const std::function<double(const K::Point_3&)> f = [&](const K::Point_3& p) {
-    const Vec3 ijk = grid.lps_to_index({p.x(), p.y(), p.z()});
-    if (!grid.contains_index(ijk)) return 0.5;
-    return 0.5 - static_cast<double>(sample_trilinear(field, ijk));
-  };
-  const Vec3 c = 0.5 * (lo + hi);
-  const double radius = 0.5 * norm(hi - lo) + margin;
-  const Domain domain = Domain::create_implicit_mesh_domain(
-      f, K::Sphere_3(K::Point_3(c[0], c[1], c[2]), radius * radius),
-      CGAL::parameters::relative_error_bound = 1e-6);
-  namespace p = CGAL::parameters;
-  const Criteria criteria(p::facet_angle = o.facet_angle_deg, p::facet_size = o.facet_size_rel * h,
-                          p::facet_distance = o.facet_distance_rel * h, p::cell_radius_edge_ratio = 3.0);
-  const C3t3 c3t3 =
-      CGAL::make_mesh_3<C3t3>(domain, criteria, p::no_perturb(), p::no_exude(), p::no_lloyd(), p::no_odt(), p::manifold());
-  CGAL::Surface_mesh<K::Point_3> sm;
-  CGAL::facets_in_complex_3_to_triangle_mesh(c3t3, sm);
-  SurfaceMesh& s = result.surface;
-  std::vector<std::int32_t> index(sm.number_of_vertices(), -1);
-  for (auto v : sm.vertices()) {
-    index[v.idx()] = static_cast<std::int32_t>(s.vertices_lps_mm.size());
-    const auto& p = sm.point(v);
-    s.vertices_lps_mm.push_back(Vec3{p.x(), p.y(), p.z()});
-  }
-  for (auto fc : sm.faces()) {
-    std::array<std::int32_t, 3> t{};
-    int k = 0;
-    for (auto v : CGAL::vertices_around_face(sm.halfedge(fc), sm)) t[k++] = index[v.idx()];
-    s.triangles.push_back(t);
-  }
-  if (s.triangles.empty()) throw TopologyError("surface_from_union_mask: the surface mesher produced no facet");
-  result.components_dropped = keep_largest_component(s);
-  if (enclosed_volume_mm3(s) < 0.0)
-    for (auto& t : s.triangles) std::swap(t[1], t[2]);
+MaskSurfaceResult surface_of_mask(Mask mask, const MaskSurfaceOptions& o) {
+  if (!(o.blur_sigma_voxels >= 0.0) || !(o.facet_size_rel > 0.0) || !(o.facet_distance_rel > 0.0) ||
+      !(o.facet_angle_deg > 0.0 && o.facet_angle_deg <= 30.0) || !(o.closing_mm >= 0.0))
+    throw InvalidInput("surface_of_mask: options out of range (facet_angle_deg " + std::to_string(o.facet_angle_deg) +
+                       ")");
+  Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+          std::numeric_limits<double>::infinity()};
+  Vec3 hi{-lo[0], -lo[1], -lo[2]};
+  MaskSurfaceResult result;
+  const Grid& g = mask.grid;
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i)
+        if (mask.voxels[static_cast<std::size_t>((k * g.size[1] + j) * g.size[0] + i)]) {
+          ++result.mask_voxels;
+          const Vec3 p = g.index_to_lps({double(i), double(j), double(k)});
+          for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+        }
+  if (result.mask_voxels == 0) throw TopologyError("surface_of_mask: the mask is empty");
+  const double s_max = std::max({g.spacing_mm[0], g.spacing_mm[1], g.spacing_mm[2]});
+  mesh_mask(mask, o, lo, hi, 3.0 * s_max + 3.0 * o.blur_sigma_voxels * s_max + o.closing_mm, result);
   return result;
 }
 
