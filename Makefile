@@ -38,6 +38,7 @@ bench: build
 	$(BUILD)/bench/bench_laplacian --benchmark_counters_tabular=true
 	$(BUILD)/bench/bench_deform --benchmark_counters_tabular=true
 	$(BUILD)/bench/bench_segment_cases
+	$(BUILD)/bench/bench_tetrahedralize
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD) out

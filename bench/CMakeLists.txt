@@ -11,3 +11,5 @@ set(PSMESH_BENCH_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real 
 target_compile_definitions(bench_segment_cases PRIVATE PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
                                                        PSMESH_DATA_DIR="${PSMESH_BENCH_DATA_DIR}")
 add_dependencies(bench_segment_cases psmesh)
+# bench_tetrahedralize compares TetGen with CGAL's Mesh_3 on the same surface.
+target_link_libraries(bench_tetrahedralize PRIVATE CGAL::CGAL)

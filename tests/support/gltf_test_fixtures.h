@@ -165,16 +165,7 @@ inline const fs::path kClients = fs::path(PSMESH_SOURCE_DIR) / "tests" / "client
 inline const std::string kInstall =
     "install the npm clients with: npm ci --prefix " + kClients.string() + " (needs Debian nodejs and chromium)";
 
-inline std::pair<int, std::string> run(const std::string& cmd) {
-  std::string out;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return {-1, ""};
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  const int st = ::pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
+inline std::pair<int, std::string> run(const std::string& cmd) { return psm::test::run_shell(cmd); }
 
 //! FAILs (with the install instruction) unless node and the npm package `package` are there.
 inline void require_client(const std::string& package) {

@@ -2,6 +2,7 @@
 // Shared helpers for the Catch2 suites: fresh temporary folders, running the psmesh CLI, real-data location.
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace psm::test {
@@ -20,6 +21,9 @@ CliResult run_cli(const std::vector<std::string>& args);
 
 //! ../shared/data ($PSMESH_DATA, else the configured PSMESH_DATA_DIR). Defined in tests/data/ only.
 std::filesystem::path data_dir();
+
+//! Runs `cmd` through /bin/sh (popen): (exit status, stdout); -1 when it could not run or was killed.
+std::pair<int, std::string> run_shell(const std::string& cmd);
 
 //! Whole file as bytes.
 std::string read_file(const std::filesystem::path& file);

@@ -183,15 +183,7 @@ inline const std::vector<Fixture>& fixtures() {
 
 //! Runs a shell command; returns (exit status, stdout). stderr goes to err_file when given, else to stdout.
 inline std::pair<int, std::string> run(const std::string& cmd, const fs::path& err_file = {}) {
-  const std::string full = cmd + (err_file.empty() ? " 2>&1" : " 2>" + err_file.string());
-  FILE* p = ::popen(full.c_str(), "r");
-  if (!p) return {-1, ""};
-  std::string out;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  const int st = ::pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  return test::run_shell(cmd + (err_file.empty() ? " 2>&1" : " 2>" + err_file.string()));
 }
 
 //! tests/clients (the Python client scripts): $PSMESH_CLIENTS_DIR, else ../clients next to this file's folder.

@@ -13,6 +13,7 @@
 #include <regex>
 
 #include "export/volume_mesh_io.h"
+#include "support/test_support.h"
 #include "pipeline/errors.h"
 #include "stages/validate/tet_quality.h"
 
@@ -64,16 +65,7 @@ TetMesh kuhn_grid(int n, double h) {
 }
 
 //! Runs a shell command, returns (exit status, stdout).
-std::pair<int, std::string> run(const std::string& cmd) {
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return {-1, ""};
-  std::string out;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  const int st = ::pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
+std::pair<int, std::string> run(const std::string& cmd) { return psm::test::run_shell(cmd); }
 
 bool have_meshio() { return run("/usr/bin/python3 -c 'import meshio, numpy' >/dev/null 2>&1").first == 0; }
 bool have_gmsh() { return run("gmsh --version >/dev/null 2>&1").first == 0; }
