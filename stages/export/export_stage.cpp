@@ -15,6 +15,7 @@
 #include "simulator_adapters/asset_manifest.h"
 #include "simulator_adapters/materials.h"
 #include "simulator_adapters/sofa_scene.h"
+#include "stages/tetrahedralize/tetrahedralize_stage.h"
 
 namespace psm {
 namespace fs = std::filesystem;
@@ -26,11 +27,6 @@ std::pair<int, std::int32_t> find_organ(const std::vector<TetMesh>& meshes, cons
     for (std::size_t r = 0; r < meshes[m].organs.size(); ++r)
       if (meshes[m].organs[r] == name) return {static_cast<int>(m), static_cast<std::int32_t>(r)};
   return {-1, -1};
-}
-
-//! The tetrahedralize stage's file stem of mesh `m` (see tetrahedralize_stage.cpp).
-std::string tet_stem(const TetMesh& m, std::size_t mesh_count) {
-  return mesh_count == 1 && m.organs.size() > 1 ? std::string("organs") : file_stem(m.organs.front());
 }
 
 }  // namespace
@@ -100,7 +96,7 @@ void ExportStage::run(PipelineData& data, StageContext& ctx) const {
   if (o.volume_formats && !data.tet_meshes.empty()) {
     fs::create_directories(out / "tet");
     for (const TetMesh& m : data.tet_meshes) {
-      const std::string stem = "tet/" + tet_stem(m, data.tet_meshes.size());
+      const std::string stem = "tet/" + tet_mesh_file_stem(m, data.tet_meshes.size());
       write_vtk(m, out / (stem + ".vtk"));
       write_msh41(m, out / (stem + "_msh41.msh"));
       write_medit(m, out / (stem + ".mesh"));

@@ -33,6 +33,10 @@ nlohmann::json boundary_json(const BoundaryConformity& b) {
 
 }  // namespace
 
+std::string tet_mesh_file_stem(const TetMesh& mesh, std::size_t mesh_count) {
+  return mesh_count == 1 && mesh.organs.size() > 1 ? std::string("organs") : file_stem(mesh.organs.front());
+}
+
 void TetrahedralizeStage::check_preconditions(const PipelineData& data) const {
   if (data.surfaces.empty()) throw PreconditionError("tetrahedralize: needs the assemble stage's surfaces");
 }
@@ -73,8 +77,7 @@ void TetrahedralizeStage::run(PipelineData& data, StageContext& ctx) const {
         if (s.organ == organ) surfaces.push_back(s);
     // With preserve_boundary the boundary faces are input triangles; without it TetGen splits them (points on them).
     const BoundaryConformity b = check_boundary(mesh, surfaces, 1e-5);
-    const std::string stem = r.parts.size() == 1 && mesh.organs.size() > 1 ? std::string("organs")
-                                                                            : file_stem(mesh.organs.front());
+    const std::string stem = tet_mesh_file_stem(mesh, r.parts.size());
     if (q.inverted_count > 0 || q.zero_volume_count > 0)
       throw SolverError("tetrahedralize: the mesh of " + stem + " has " + std::to_string(q.inverted_count) +
                         " inverted and " + std::to_string(q.zero_volume_count) + " zero-volume tetrahedra");

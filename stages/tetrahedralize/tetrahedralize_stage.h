@@ -1,4 +1,8 @@
 #pragma once
+#include <cstddef>
+#include <string>
+
+#include "pipeline/mesh.h"
 #include "pipeline/stage.h"
 
 namespace psm {
@@ -9,6 +13,10 @@ namespace psm {
 //! boundary conformity, volume against the surface) and written as VTK XML (.vtu), Gmsh 2.2 (.msh) and TetGen
 //! (.node/.ele) in LPS mm into tet/. A missed quality target is a warning with the numbers; inverted or zero-volume
 //! elements and a non-conforming boundary are errors.
+//! File stem of tet mesh `mesh` among `mesh_count` meshes in tet/: "organs" for one mesh holding several organs, else
+//! the organ's file stem. The export stage writes its extra formats under the same stem.
+std::string tet_mesh_file_stem(const TetMesh& mesh, std::size_t mesh_count);
+
 class TetrahedralizeStage final : public Stage {
  public:
   std::string name() const override { return "tetrahedralize"; }

@@ -16,45 +16,13 @@
 #include "stages/tetrahedralize/tetgen_mesh.h"
 #include "stages/segment/rasterize.h"  // enclosed_volume_mm3, point_inside
 #include "stages/validate/tet_quality.h"
+#include "support/volume_client_fixtures.h"
 
 using namespace psm;
 
 namespace {
 
-//! Icosahedron subdivided `level` times, projected onto the sphere; outward triangles.
-SurfaceMesh icosphere(int level, double radius, const Vec3& centre, const std::string& organ) {
-  const double t = (1 + std::sqrt(5.0)) / 2;
-  std::vector<Vec3> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-                         {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-  std::vector<std::array<std::int32_t, 3>> f = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
-                                                {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
-                                                {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
-                                                {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
-  for (auto& p : v) p = (1 / norm(p)) * p;
-  for (int l = 0; l < level; ++l) {
-    std::map<std::pair<int, int>, int> mid;
-    const auto midpoint = [&](int a, int b) {
-      const auto key = std::minmax(a, b);
-      auto it = mid.find(key);
-      if (it != mid.end()) return it->second;
-      Vec3 m = 0.5 * (v[a] + v[b]);
-      v.push_back((1 / norm(m)) * m);
-      return mid[key] = static_cast<int>(v.size() - 1);
-    };
-    std::vector<std::array<std::int32_t, 3>> g;
-    for (const auto& tri : f) {
-      const int a = midpoint(tri[0], tri[1]), b = midpoint(tri[1], tri[2]), c = midpoint(tri[2], tri[0]);
-      g.push_back({tri[0], a, c});
-      g.push_back({tri[1], b, a});
-      g.push_back({tri[2], c, b});
-      g.push_back({a, b, c});
-    }
-    f = std::move(g);
-  }
-  SurfaceMesh s{organ, {}, f};
-  for (const auto& p : v) s.vertices_lps_mm.push_back(centre + radius * p);
-  return s;
-}
+using psm::volume_test::icosphere;  // icosahedron subdivided `level` times, projected onto the sphere
 
 using Voxel = std::array<int, 3>;
 
