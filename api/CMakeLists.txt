@@ -18,7 +18,7 @@ target_link_options(psmesh_api PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined
 
 # The headers psmesh/psmesh.h includes: pipeline/config.h and the options structs (no Eigen, ITK or CGAL).
 set(PSMESH_API_DETAIL_HEADERS
-  pipeline/config.h pipeline/console.h pipeline/output_options.h pipeline/params.h pipeline/geometry.h
+  pipeline/config.h pipeline/console.h pipeline/limits_options.h pipeline/output_options.h pipeline/params.h pipeline/geometry.h
   pipeline/mesh.h pipeline/volume.h export/surface_io.h
   stages/assemble/assemble_options.h stages/export/export_options.h stages/ingest/ingest_options.h
   stages/preprocess/preprocess_options.h stages/tetrahedralize/tetrahedralize_options.h

@@ -13,3 +13,5 @@ target_compile_definitions(bench_segment_cases PRIVATE PSMESH_CLI_PATH="$<TARGET
 add_dependencies(bench_segment_cases psmesh)
 # bench_tetrahedralize compares TetGen with CGAL's Mesh_3 on the same surface.
 target_link_libraries(bench_tetrahedralize PRIVATE CGAL::CGAL)
+# bench_soak runs the pipeline through the C++ API (libpsmesh.so), as a build tool would.
+target_link_libraries(bench_soak PRIVATE psmesh_api)

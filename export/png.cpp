@@ -6,6 +6,7 @@
 #include <string>
 
 #include "pipeline/errors.h"
+#include "pipeline/sys_error.h"
 
 namespace psm {
 namespace {
@@ -45,10 +46,11 @@ void write_png(const RgbImage& image, const std::filesystem::path& file) {
   chunk(png, "IHDR", ihdr);
   chunk(png, "IDAT", packed);
   chunk(png, "IEND", "");
+  errno = 0;
   std::ofstream out(file, std::ios::binary);
   out.write(png.data(), static_cast<std::streamsize>(png.size()));
   out.close();
-  if (!out) throw OutputError("cannot write " + file.string());
+  if (!out) throw OutputError("cannot write " + file.string() + ": " + system_reason());
 }
 
 }  // namespace psm

@@ -20,11 +20,19 @@ std::size_t edit_distance(const std::string& a, const std::string& b) {
   return prev[b.size()];
 }
 
-void flatten(const nlohmann::json& node, const std::string& prefix, std::vector<std::pair<std::string, nlohmann::json>>& out) {
+//! Deepest nesting of objects flatten() follows: parameter keys have at most four parts ("segment.sphere.side"), and
+//! the recursion would overflow the stack on a document of 100 000 nested objects (fuzz/regressions/config/).
+constexpr int kMaxConfigDepth = 16;
+
+void flatten(const nlohmann::json& node, const std::string& prefix,
+             std::vector<std::pair<std::string, nlohmann::json>>& out, int depth = 0) {
+  if (depth > kMaxConfigDepth)
+    throw ConfigError("objects nested deeper than " + std::to_string(kMaxConfigDepth) + " levels at '" +
+                      prefix.substr(0, 80) + "...' (parameter keys have at most 4 parts)");
   for (auto it = node.begin(); it != node.end(); ++it) {
     const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
     if (it->is_object())
-      flatten(*it, key, out);
+      flatten(*it, key, out, depth + 1);
     else
       out.emplace_back(key, *it);
   }
@@ -51,6 +59,7 @@ std::vector<ParamGroup> Config::groups() {
       {"tetrahedralize", "TetGen volumetric meshes: quality bounds, size, multi-organ mode", tetrahedralize.params()},
       {"export", "the asset folder: glTF/Draco, surfaces, volume formats, SOFA scene, manifest", export_.params()},
       {"output", "intermediate files written into the output folder", output.params()},
+      {"limits", "memory budget and wall-time limit of the run", limits.params()},
   };
 }
 
@@ -62,19 +71,30 @@ Param find_param(Config& config, const std::string& full_key) {
       if (key == full_key) return p;
       all.push_back(key);
     }
-  std::sort(all.begin(), all.end(), [&](const std::string& a, const std::string& b) {
-    return edit_distance(a, full_key) < edit_distance(b, full_key);
-  });
+  // One edit distance per known key (the sort's comparator computed two per comparison: seconds of CPU for a key of
+  // a few kB, fuzz_config), and none for keys far longer than any parameter's.
   std::string hint;
-  if (!all.empty() && edit_distance(all[0], full_key) <= std::max<std::size_t>(3, full_key.size() / 3))
-    hint = "; did you mean '" + all[0] + "'?";
-  throw ConfigError("unknown parameter '" + full_key + "'" + hint + " (psmesh params lists them all)");
+  if (full_key.size() <= 128) {
+    std::size_t best = std::string::npos, best_distance = 0;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const std::size_t d = edit_distance(all[i], full_key);
+      if (best == std::string::npos || d < best_distance) best = i, best_distance = d;
+    }
+    if (best != std::string::npos && best_distance <= std::max<std::size_t>(3, full_key.size() / 3))
+      hint = "; did you mean '" + all[best] + "'?";
+  }
+  const std::string shown = full_key.size() <= 200 ? full_key : full_key.substr(0, 200) + "...";
+  throw ConfigError("unknown parameter '" + shown + "'" + hint + " (psmesh params lists them all)");
 }
 
 void apply_config_json(Config& config, const nlohmann::json& doc, const std::string& source) {
   if (!doc.is_object()) throw ConfigError(source + ": the configuration must be a JSON object");
   std::vector<std::pair<std::string, nlohmann::json>> items;
-  flatten(doc, "", items);
+  try {
+    flatten(doc, "", items);
+  } catch (const ConfigError& e) {
+    throw ConfigError(source + ": " + e.what());
+  }
   for (const auto& [key, value] : items) {
     try {
       find_param(config, key).set(value, key);

@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "pipeline/limits_options.h"
 #include "pipeline/output_options.h"
 #include "pipeline/params.h"
 #include "stages/assemble/assemble_options.h"
@@ -26,6 +27,7 @@ struct Config {
   TetrahedralizeOptions tetrahedralize;
   ExportOptions export_;  //!< group "export" (a C++ keyword, hence the underscore)
   OutputOptions output;
+  LimitsOptions limits;  //!< memory and wall-time limits of the run (never part of a stage's cache key)
 
   //! Parameter groups bound to this object's fields ("ingest", "preprocess.crop", ...). Rebuild after copying.
   std::vector<ParamGroup> groups();

@@ -19,6 +19,8 @@ const char* exit_code_name(ExitCode code) {
     case ExitCode::TopologyError: return "topology-error";
     case ExitCode::Cancelled: return "cancelled";
     case ExitCode::BatchIncomplete: return "batch-incomplete";
+    case ExitCode::ResourceLimit: return "resource-limit";
+    case ExitCode::Timeout: return "timeout";
   }
   return "unknown";
 }

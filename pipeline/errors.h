@@ -22,6 +22,8 @@ enum class ExitCode : int {
   TopologyError = 12,    //!< a mesh violates a topological invariant
   Cancelled = 13,        //!< interrupted (SIGINT/SIGTERM) or cancelled through the API
   BatchIncomplete = 14,  //!< psmesh batch / evaluate --cases: at least one exam or job failed (the others finished)
+  ResourceLimit = 15,    //!< the run would need, or came to need, more memory than --max-memory allows
+  Timeout = 16,          //!< the run took longer than --timeout
 };
 
 class Error : public std::runtime_error {
@@ -52,6 +54,8 @@ PSM_DEFINE_ERROR(PreconditionError, PreconditionFailed)
 PSM_DEFINE_ERROR(SolverError, SolverError)
 PSM_DEFINE_ERROR(TopologyError, TopologyError)
 PSM_DEFINE_ERROR(Cancelled, Cancelled)
+PSM_DEFINE_ERROR(ResourceLimitError, ResourceLimit)
+PSM_DEFINE_ERROR(TimeoutError, Timeout)
 //! A programming error inside psmesh (violated internal invariant); maps to ExitCode::Internal.
 PSM_DEFINE_ERROR(InternalError, Internal)
 //! Generic invalid argument to a library function (not tied to a user input class).

@@ -34,7 +34,10 @@ std::string Param::range_text() const {
 
 void Param::set(const nlohmann::json& value, const std::string& full_key) const {
   auto fail = [&](const std::string& why) {
-    throw ConfigError("parameter '" + full_key + "' = " + value.dump() + ": " + why + " (allowed: " + range_text() +
+    // error_handler_t::replace: a command-line string need not be valid UTF-8, and dump() would throw type_error.316
+    throw ConfigError("parameter '" + full_key + "' = " +
+                      value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + ": " + why +
+                      " (allowed: " + range_text() +
                       (unit.empty() ? "" : ", unit " + unit) + ")");
   };
   switch (kind) {

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "pipeline/errors.h"
+#include "pipeline/sys_error.h"
 #include "pipeline/sha256.h"
 #include "psmesh/version.h"
 
@@ -73,11 +74,12 @@ nlohmann::json make_report(const RunReport& run, const Config& config, const std
 }
 
 void write_json(const nlohmann::json& doc, const std::filesystem::path& file) {
+  errno = 0;
   std::ofstream out(file);
-  if (!out) throw OutputError("cannot write " + file.string());
+  if (!out) throw OutputError("cannot write " + file.string() + ": " + system_reason());
   out << doc.dump(2) << '\n';
   out.close();
-  if (!out) throw OutputError("cannot write " + file.string() + " (disk full?)");
+  if (!out) throw OutputError("cannot write " + file.string() + ": " + system_reason());
 }
 
 }  // namespace psm

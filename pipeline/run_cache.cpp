@@ -3,6 +3,7 @@
 #include <fstream>
 
 #include "pipeline/errors.h"
+#include "pipeline/sys_error.h"
 #include "pipeline/sha256.h"
 #include "psmesh/version.h"
 
@@ -100,10 +101,11 @@ void write_run_cache(const fs::path& staging, const RunReport& report) {
   const fs::path dir = staging / kRunCacheDir;
   std::error_code ec;
   fs::create_directories(dir, ec);
+  errno = 0;
   std::ofstream f(dir / "run.json");
   f << nlohmann::json{{"format", kCacheFormat}, {"psmesh", PSMESH_VERSION}, {"stages", stages}}.dump(1) << "\n";
   f.close();
-  if (!f) throw OutputError("cannot write " + (dir / "run.json").string() + " (disk full?)");
+  if (!f) throw OutputError("cannot write " + (dir / "run.json").string() + ": " + system_reason());
 }
 
 bool outputs_intact(const RunCache& cache, const CachedStage& stage) {

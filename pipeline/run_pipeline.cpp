@@ -4,6 +4,7 @@
 
 #include "export/qa_report.h"
 #include "pipeline/errors.h"
+#include "pipeline/limits.h"
 #include "pipeline/report.h"
 #include "pipeline/run_cache.h"
 #include "pipeline/stage_state.h"
@@ -68,8 +69,21 @@ PipelineOutcome run_pipeline(const PipelineRequest& request, Console& console, c
 
   StagedOutput out(request.output_dir);  // fails early when the folder is not writable
   const fs::path staging = out.staging_dir();
+  std::function<void(const std::string&)> hard_stop;
+  if (request.hard_timeout)
+    hard_stop = [&staging, &request](const std::string& why) {
+      std::error_code ec;
+      fs::remove_all(staging, ec);
+      request.hard_timeout(why);
+    };
+  RunWatchdog watchdog(data.config.limits, cancel, hard_stop);
   StageHooks hooks;
   hooks.restore = [&](std::size_t i, StageReport& sr) {
+    watchdog.set_stage(names[i]);
+    // Once preprocess ran, the work volume's real size replaces the estimate made from the exam's header.
+    if (data.exam && data.work_volume && names[i] != "tetrahedralize" && names[i] != "export")
+      check_memory_estimate(estimate_run_memory(data.exam->image.grid, 4, data.work_volume->grid.voxel_count()),
+                            data.config.limits, "the " + names[i] + " stage of " + data.inputs.exam.string());
     sr.key = keys[i];
     const StageCaching caching = stage_caching(names[i]);
     if (!cache || caching == StageCaching::RunAgain || i >= cache->stages.size()) return false;
@@ -106,7 +120,12 @@ PipelineOutcome run_pipeline(const PipelineRequest& request, Console& console, c
     if (ec) throw OutputError("cannot create " + file.parent_path().string() + ": " + ec.message());
     write_stage_state(data, names[i], file, keys[i]);
   };
-  run_stages(stages, data, staging, console, cancel, outcome.run, hooks);
+  try {
+    run_stages(stages, data, staging, console, watchdog.stop_flag(), outcome.run, hooks);
+  } catch (const Cancelled&) {
+    watchdog.throw_reason();  // a limit, not the caller, stopped the run
+    throw;
+  }
 
   if (!hashed) inputs.push_back(describe_input("exam", data.inputs.exam));  // throws the reason
   for (const auto& f : request.config_files) inputs.push_back(describe_input("config", f));

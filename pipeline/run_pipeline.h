@@ -4,6 +4,7 @@
 // C++ API (psmesh/psmesh.h).
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -24,6 +25,9 @@ struct PipelineRequest {
   std::vector<std::string> overrides;                 //!< "group.key=value", applied after the config files
   bool force = false;                                 //!< run every stage, even when the last run's results are valid
   nlohmann::json command = nlohmann::json::object();  //!< how it was invoked, for report.json ("argv", ...)
+  //! Called (from another thread) when a run past its limits.timeout_s has not stopped within the grace period, after
+  //! the staging folder was removed, with the error text. The CLI ends the process there (exit code 16); empty = wait.
+  std::function<void(const std::string& error)> hard_timeout;
 };
 
 struct PipelineOutcome {
@@ -34,7 +38,8 @@ struct PipelineOutcome {
 };
 
 //! Runs the pipeline into `request.output_dir` (replaced atomically on success; untouched on failure and when up to
-//! date). \throw psm::Error subclasses (ConfigError, InputNotFound, ..., Cancelled); the previous output is kept.
+//! date). Memory and time are bounded by config.limits (pipeline/limits.h). \throw psm::Error subclasses
+//! (ConfigError, InputNotFound, ..., Cancelled, ResourceLimitError, TimeoutError); the previous output is kept.
 PipelineOutcome run_pipeline(const PipelineRequest& request, Console& console, const std::atomic<bool>* cancel);
 
 }  // namespace psm

@@ -17,6 +17,9 @@ PACKAGES=(
   # evaluation and QA: matplotlib for the plots of psmesh evaluate, plastimatch (an independent Dice), Boost.Graph
   # (the graph-cut baseline's max-flow), html5lib (a strict HTML5 parser for the QA report's test)
   python3-matplotlib plastimatch libboost-graph-dev python3-html5lib
+  # robustness (issue 9): clang and its sanitizer/libFuzzer runtime for fuzz/, util-linux's unshare and mount for the
+  # full-disk and read-only fault tests
+  clang-14 libclang-rt-14-dev util-linux mount
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -3,7 +3,6 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <set>
 
 #include "pipeline/config.h"
@@ -15,6 +14,17 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+
+//! Deepest nesting of arrays and objects a manifest may have (it needs 3). nlohmann's dump() and the checks recurse
+//! once per level, so a document of 100 000 nested brackets would overflow the stack (fuzz/regressions/batch_manifest/).
+constexpr int kMaxJsonDepth = 64;
+
+//! A JSON value for a message: its dump, cut to 100 characters.
+std::string shown(const json& v) {
+  std::string s = v.dump(-1, ' ', false, json::error_handler_t::replace);
+  if (s.size() > 100) s = s.substr(0, 100) + "... (" + std::to_string(s.size()) + " characters)";
+  return s;
+}
 
 //! Builds the messages: "read_batch_manifest: FILE: exams[2] (\"case03\"): ...".
 struct Where {
@@ -40,7 +50,7 @@ std::string get_string(const json& object, const std::string& key, const Where& 
     return {};
   }
   const json& v = object.at(key);
-  if (!v.is_string()) where.fail("\"" + key + "\" must be a string, got " + v.dump());
+  if (!v.is_string()) where.fail("\"" + key + "\" must be a string, got " + shown(v));
   if (v.get<std::string>().empty()) where.fail("\"" + key + "\" must not be empty");
   return v.get<std::string>();
 }
@@ -49,10 +59,10 @@ std::vector<std::string> get_strings(const json& object, const std::string& key,
   std::vector<std::string> out;
   if (!object.contains(key)) return out;
   const json& v = object.at(key);
-  if (!v.is_array()) where.fail("\"" + key + "\" must be an array of strings, got " + v.dump());
+  if (!v.is_array()) where.fail("\"" + key + "\" must be an array of strings, got " + shown(v));
   for (const auto& item : v) {
     if (!item.is_string() || item.get<std::string>().empty())
-      where.fail("\"" + key + "\" must hold non-empty strings, got " + item.dump());
+      where.fail("\"" + key + "\" must hold non-empty strings, got " + shown(item));
     out.push_back(item.get<std::string>());
   }
   return out;
@@ -75,6 +85,19 @@ bool within(const fs::path& inner, const fs::path& outer) {
   auto ai = a.begin();
   for (auto bi = b.begin(); bi != b.end(); ++bi, ++ai)
     if (ai == a.end() || *ai != *bi) return false;
+  return true;
+}
+
+//! Longest exam name: it names the exam's output folder and its log files, which must stay under NAME_MAX (255).
+constexpr std::size_t kMaxNameLength = 200;
+
+//! [A-Za-z0-9][A-Za-z0-9_.-]*. A loop, not std::regex: libstdc++'s regex executor recurses once per character and
+//! overflows the stack on names of about 50 000 characters (fuzz/regressions/batch_manifest/).
+bool valid_name(const std::string& name) {
+  auto alnum = [](char c) { return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9'); };
+  if (name.empty() || !alnum(name[0])) return false;
+  for (char c : name)
+    if (!alnum(c) && c != '_' && c != '.' && c != '-') return false;
   return true;
 }
 
@@ -102,7 +125,12 @@ BatchManifest read_batch_manifest(const fs::path& manifest) {
   if (!in) throw IoError("read_batch_manifest: cannot open " + out.file.string());
   json doc;
   try {
-    doc = json::parse(in);
+    doc = json::parse(in, [&](int depth, json::parse_event_t, json&) {
+      if (depth > kMaxJsonDepth)
+        throw ConfigError("read_batch_manifest: " + out.file.string() + ": JSON nested deeper than " +
+                          std::to_string(kMaxJsonDepth) + " levels");
+      return true;
+    });
   } catch (const json::exception& e) {
     throw ConfigError("read_batch_manifest: " + out.file.string() + " is not valid JSON: " + e.what());
   }
@@ -112,7 +140,7 @@ BatchManifest read_batch_manifest(const fs::path& manifest) {
   if (!doc.contains("psmesh_manifest_version")) top.fail("missing required key \"psmesh_manifest_version\"");
   const json& version = doc.at("psmesh_manifest_version");
   if (!version.is_number_integer() || version.get<std::int64_t>() != 1)
-    top.fail("unsupported psmesh_manifest_version " + version.dump() + " (this psmesh reads version 1)");
+    top.fail("unsupported psmesh_manifest_version " + shown(version) + " (this psmesh reads version 1)");
   const std::string root = get_string(doc, "output_root", top, false);
   out.output_root = resolve(base, root.empty() ? "assets" : root);
 
@@ -121,7 +149,7 @@ BatchManifest read_batch_manifest(const fs::path& manifest) {
   if (doc.contains("defaults")) {
     Where where{top.file, "defaults"};
     const json& d = doc.at("defaults");
-    if (!d.is_object()) where.fail("\"defaults\" must be an object, got " + d.dump());
+    if (!d.is_object()) where.fail("\"defaults\" must be an object, got " + shown(d));
     reject_unknown_keys(d, {"config", "set", "seed_frame"}, where);
     default_config = get_strings(d, "config", where);
     default_set = get_strings(d, "set", where);
@@ -134,20 +162,24 @@ BatchManifest read_batch_manifest(const fs::path& manifest) {
 
   if (!doc.contains("exams")) top.fail("missing required key \"exams\"");
   const json& exams = doc.at("exams");
-  if (!exams.is_array() || exams.empty()) top.fail("\"exams\" must be a non-empty array, got " + exams.dump());
-  static const std::regex name_syntax("[A-Za-z0-9][A-Za-z0-9_.-]*");
+  if (!exams.is_array() || exams.empty()) top.fail("\"exams\" must be a non-empty array, got " + shown(exams));
   std::map<std::string, std::size_t> names;
   std::vector<Where> wheres;
   for (std::size_t i = 0; i < exams.size(); ++i) {
     const json& e = exams[i];
     Where where{top.file, "exams[" + std::to_string(i) + "]"};
-    if (!e.is_object()) where.fail("each exam must be an object, got " + e.dump());
-    if (e.contains("name") && e.at("name").is_string())
-      where.context += " (\"" + e.at("name").get<std::string>() + "\")";
+    if (!e.is_object()) where.fail("each exam must be an object, got " + shown(e));
+    if (e.contains("name") && e.at("name").is_string()) {
+      const std::string& name = e.at("name").get_ref<const std::string&>();
+      where.context += " (\"" + (name.size() <= 64 ? name : name.substr(0, 64) + "...") + "\")";
+    }
     reject_unknown_keys(e, {"name", "exam", "seeds", "seed", "organ", "series", "config", "set", "output"}, where);
     BatchExam x;
     x.name = get_string(e, "name", where, true);
-    if (!std::regex_match(x.name, name_syntax))
+    if (x.name.size() > kMaxNameLength)
+      where.fail("\"name\" of " + std::to_string(x.name.size()) + " characters is too long (at most " +
+                 std::to_string(kMaxNameLength) + ": it names files and folders)");
+    if (!valid_name(x.name))
       where.fail("\"name\" \"" + x.name + "\" must match [A-Za-z0-9][A-Za-z0-9_.-]* (it names files and folders)");
     if (auto [it, fresh] = names.emplace(x.name, i); !fresh)
       where.fail("duplicate name \"" + x.name + "\" (also exams[" + std::to_string(it->second) + "])");

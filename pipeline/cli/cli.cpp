@@ -67,6 +67,16 @@ void add_pipeline_options(CLI::App& sub, PipelineArgs& a) {
   sub.add_flag("--force", a.command.force,
                "run every stage again, even those whose inputs and parameters are unchanged since the last run into "
                "the output folder");
+  sub.add_option_function<std::string>(
+      "--max-memory", [&a](const std::string& v) { a.command.overrides.push_back("limits.max_memory_mb=" + v); },
+      "memory budget in MiB: an exam estimated to need more is refused before its voxels are read, and a run "
+      "using more is stopped (exit code 15); default 75 % of RAM (same as --limits.max_memory_mb)")
+      ->type_name("MiB");
+  sub.add_option_function<std::string>(
+      "--timeout", [&a](const std::string& v) { a.command.overrides.push_back("limits.timeout_s=" + v); },
+      "wall-time limit of the run in seconds: past it the run stops with exit code 16 and writes nothing (same as "
+      "--limits.timeout_s)")
+      ->type_name("S");
   sub.add_flag_callback(
       "--dump-iterations", [&a] { a.command.overrides.push_back("output.dump_iterations=true"); },
       "write every mesh after every segment iteration into segment/iterations/ (same as "

@@ -1,5 +1,7 @@
 #include "pipeline/cli/commands.h"
 
+#include <unistd.h>
+
 #include <csignal>
 #include <sstream>
 
@@ -48,6 +50,13 @@ PipelineOutcome run_pipeline_command(const PipelineCommand& command, Console& co
   request.command = {{"argv", command.argv},
                      {"seed_args", command.inputs.seed_args},
                      {"seed_arg_frame", command.inputs.seed_arg_frame == Frame::RAS ? "RAS" : "LPS"}};
+  // A stage stuck in one long call past --timeout: the staging folder is gone already; end the process with the
+  // documented code. Other threads are still running: write(2) and _exit, no stdio or destructors.
+  request.hard_timeout = [](const std::string& why) {
+    const std::string line = "psmesh: error: " + why + " (the stage did not stop in time; the process was ended)\n";
+    [[maybe_unused]] const auto n = ::write(2, line.data(), line.size());
+    ::_exit(static_cast<int>(ExitCode::Timeout));
+  };
   PipelineOutcome outcome = run_pipeline(request, console, cancel_flag());
   if (!outcome.up_to_date) {
     std::ostringstream s;

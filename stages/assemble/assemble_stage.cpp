@@ -33,7 +33,9 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
     const Progress part = ctx.progress().sub(static_cast<double>(o) / static_cast<double>(n),
                                              static_cast<double>(o + 1) / static_cast<double>(n));
     const std::vector<PartialMesh> parts = partial_meshes_of(seg, static_cast<std::int32_t>(o));
+    part.check_cancel();
     AssembleResult r = assemble_organ(parts, organ, options);
+    part.check_cancel();
     part.report(0.6);
     const SurfaceValidationReport v = validate_surface(r.surface);
     if (!v.valid_organ_surface()) {

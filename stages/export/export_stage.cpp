@@ -10,6 +10,7 @@
 #include "export/surface_io.h"
 #include "export/volume_mesh_io.h"
 #include "pipeline/errors.h"
+#include "pipeline/sys_error.h"
 #include "pipeline/pipeline_data.h"
 #include "pipeline/text.h"
 #include "psmesh/asset_schema.h"
@@ -150,9 +151,12 @@ void ExportStage::run(PipelineData& data, StageContext& ctx) const {
   if (o.manifest) {
     if (!o.gltf) throw ConfigError("export.manifest needs export.gltf: asset.json records the glTF transform");
     {
+      errno = 0;
       std::ofstream schema(out / "asset.schema.json", std::ios::binary);
       schema << kAssetSchemaJson;
-      if (!schema) throw OutputError("export: cannot write " + (out / "asset.schema.json").string());
+      schema.close();
+      if (!schema)
+        throw OutputError("export: cannot write " + (out / "asset.schema.json").string() + ": " + system_reason());
     }
     ctx.output("asset.schema.json");
     AssetManifest m;

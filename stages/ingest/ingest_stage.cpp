@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "pipeline/errors.h"
+#include "pipeline/limits.h"
 #include "pipeline/pipeline_data.h"
 #include "stages/ingest/read_exam.h"
 #include "stages/ingest/read_seeds.h"
@@ -39,7 +40,29 @@ void IngestStage::run(PipelineData& data, StageContext& ctx) const {
     merge_seeds(seeds, {s});
   }
   ctx.progress().report(0.05);
-  Exam exam = read_exam(data.inputs.exam, options);
+  // The memory budget is checked on the header, before the voxels are allocated: a huge or hostile header is refused
+  // with the estimate instead of taking the machine's memory.
+  MemoryEstimate estimate;
+  const PreprocessOptions& pre = data.config.preprocess;
+  const auto check = [&](const Grid& grid, int stored_bytes) {
+    Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (const auto& o : seeds)
+      for (const auto& p : o.points)
+        for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p.lps_mm[a]), hi[a] = std::max(hi[a], p.lps_mm[a]);
+    const bool crop = pre.crop.enabled && lo[0] <= hi[0] && std::isfinite(lo[0] + lo[1] + lo[2] + hi[0] + hi[1] + hi[2]);
+    const double spacing = pre.resample.enabled ? pre.resample.target_spacing_mm : -1.0;
+    const std::int64_t work = work_voxels_estimate(grid, crop, lo, hi, pre.crop.margin_mm, spacing);
+    estimate = estimate_run_memory(grid, stored_bytes, work);
+    check_memory_estimate(estimate, data.config.limits, "the exam " + data.inputs.exam.string());
+  };
+  Exam exam = read_exam(data.inputs.exam, options, check);
+  ctx.metric("memory_estimate_mb", {{"peak", estimate.peak_mb()},
+                                    {"ingest", estimate.ingest_mb},
+                                    {"preprocess", estimate.preprocess_mb},
+                                    {"segment", estimate.segment_mb},
+                                    {"assemble", estimate.assemble_mb},
+                                    {"tetrahedralize", estimate.tetrahedralize_mb},
+                                    {"work_voxels", estimate.work_voxels}});
   ctx.progress().report(0.9);
   validate_seeds(seeds, exam, options);
 

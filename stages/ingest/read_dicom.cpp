@@ -6,10 +6,13 @@
 #include <gdcmScanner.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iomanip>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -86,6 +89,118 @@ double parse_number(const std::string& text, double fallback) {
   return (end == text.c_str() || !std::isfinite(v)) ? fallback : v;
 }
 
+//! GDCM allocates an element's declared value length before it reads the value, so a file of a few bytes declaring a
+//! 4 GB element takes 4 GB, and a lying length after the pixel data trips an assert() in gdcm::ImageReader
+//! (fuzz/regressions/exam_dicom/). This walks the element headers of a DICOM file (the meta group, then the data set in
+//! its transfer syntax, into sequences and items, over the pixel data's fragments, to the end of the file) and rejects
+//! a value length beyond the end of the file with IoError. Where an explicit VR is missing it reads on as implicit VR,
+//! as GDCM does. It returns quietly where it cannot follow (no "DICM" and no group 0008 first, deflated data sets, a
+//! malformed fragment list): GDCM then reads or rejects the file itself.
+void check_value_lengths(const fs::path& file) {
+  std::error_code ec;
+  const std::uint64_t size = fs::file_size(file, ec);
+  std::ifstream in(file, std::ios::binary);
+  if (ec || !in) return;
+  std::uint64_t pos = 0;
+  auto read_at = [&](std::uint64_t at, unsigned char* p, std::size_t n) {
+    if (at + n > size) return false;
+    in.seekg(static_cast<std::streamoff>(at));
+    in.read(reinterpret_cast<char*>(p), static_cast<std::streamsize>(n));
+    return static_cast<bool>(in);
+  };
+  unsigned char h[12];
+  bool meta = read_at(128, h, 4) && std::memcmp(h, "DICM", 4) == 0;
+  bool explicit_vr = true, big = false;
+  if (meta) {
+    pos = 132;
+  } else if (!read_at(0, h, 6) || h[0] != 0x08 || h[1] != 0x00) {
+    return;  // not a DICOM file as GDCM reads it without a preamble: GDCM decides
+  } else {
+    explicit_vr = std::isupper(h[4]) && std::isupper(h[5]);
+  }
+  auto u16 = [&](const unsigned char* b) {
+    return static_cast<std::uint32_t>(big ? (b[0] << 8) | b[1] : b[0] | (b[1] << 8));
+  };
+  auto u32 = [&](const unsigned char* b) {
+    return big ? (std::uint32_t{b[0]} << 24) | (std::uint32_t{b[1]} << 16) | (std::uint32_t{b[2]} << 8) | b[3]
+               : std::uint32_t{b[0]} | (std::uint32_t{b[1]} << 8) | (std::uint32_t{b[2]} << 16) |
+                     (std::uint32_t{b[3]} << 24);
+  };
+  std::string syntax;
+  while (pos + 8 <= size) {
+    if (!read_at(pos, h, 8)) return;
+    if (meta && (h[0] | (h[1] << 8)) != 0x0002) {  // the data set starts: its transfer syntax applies
+      meta = false;
+      while (!syntax.empty() && (syntax.back() == '\0' || syntax.back() == ' ')) syntax.pop_back();
+      if (syntax == "1.2.840.10008.1.2.1.99") return;  // deflated: GDCM inflates it
+      explicit_vr = syntax != "1.2.840.10008.1.2";
+      big = syntax == "1.2.840.10008.1.2.2";
+    }
+    const std::uint32_t group = u16(h), element = u16(h + 2);
+    std::uint64_t length = 0;
+    bool sequence = false;
+    if (group == 0xFFFE) {  // item and delimiters: a tag and a length, no VR, in every transfer syntax
+      pos += 8;
+      if (element == 0xE000 && u32(h + 4) != 0xFFFFFFFFu && u32(h + 4) > size - pos) length = u32(h + 4);
+      else continue;  // the item's elements follow
+    } else if (explicit_vr && !(std::isupper(h[4]) && std::isupper(h[5]))) {
+      explicit_vr = false;  // no VR where one belongs: GDCM reads on as implicit VR, and so does this walk
+      length = u32(h + 4);
+      pos += 8;
+    } else if (explicit_vr) {
+      const std::string vr{static_cast<char>(h[4]), static_cast<char>(h[5])};
+      static const std::string kKnown =
+          "AE AS AT CS DA DS DT FD FL IS LO LT OB OD OF OL OV OW PN SH SL SQ SS ST SV TM UC UI UL UN UR US UT UV";
+      if (meta && (kKnown.find(vr) == std::string::npos || kKnown.find(vr) % 3 != 0))  // GDCM assert()s on these
+        throw IoError("DICOM file " + file.string() + " is corrupt: unknown VR '" + vr +
+                      "' in its file meta information (byte " + std::to_string(pos) + ")");
+      static const char* const kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
+      if (std::find_if(std::begin(kLong), std::end(kLong), [&](const char* v) { return vr == v; }) != std::end(kLong)) {
+        if (!read_at(pos + 8, h + 8, 4)) return;
+        length = u32(h + 8);
+        pos += 12;
+      } else {
+        length = u16(h + 6);
+        pos += 8;
+      }
+      sequence = vr == "SQ";
+    } else {
+      length = u32(h + 4);
+      pos += 8;
+    }
+    if (group == 0x7FE0 && element == 0x0010 && length == 0xFFFFFFFFu) {
+      // Encapsulated pixel data: fragments (items of compressed bytes, not elements) up to the sequence delimiter.
+      for (;;) {
+        if (!read_at(pos, h, 8) || u16(h) != 0xFFFE) return;
+        pos += 8;
+        if (u16(h + 2) == 0xE0DD) break;
+        if (u16(h + 2) != 0xE000 || u32(h + 4) > size - pos) {
+          if (u16(h + 2) != 0xE000) return;
+          length = u32(h + 4);
+          break;  // reported below
+        }
+        pos += u32(h + 4);
+      }
+      if (length == 0xFFFFFFFFu) continue;  // the elements after the pixel data follow
+    }
+    if (length == 0xFFFFFFFFu) continue;  // undefined length: the nested items follow
+    if (length > size - pos) {
+      std::ostringstream s;
+      s << "DICOM file " << file.string() << " is corrupt: element (" << std::hex << std::setfill('0') << std::setw(4)
+        << group << "," << std::setw(4) << element << std::dec << ") at byte " << pos << " declares " << length
+        << " bytes, the file has " << (size - pos) << " left";
+      throw IoError(s.str());
+    }
+    if (meta && group == 0x0002 && element == 0x0010 && length <= 64) {
+      syntax.assign(static_cast<std::size_t>(length), '\0');
+      if (!read_at(pos, reinterpret_cast<unsigned char*>(syntax.data()), syntax.size())) return;
+    }
+    if (!explicit_vr && length >= 4 && read_at(pos, h, 4))  // implicit VR: a value made of items is a sequence
+      sequence = u16(h) == 0xFFFE && u16(h + 2) == 0xE000;
+    if (!sequence) pos += length;
+  }
+}
+
 ScanResult scan_folder(const fs::path& folder) {
   std::error_code ec;
   if (!fs::exists(folder, ec)) throw InputNotFound("DICOM folder " + folder.string() + " does not exist");
@@ -97,6 +212,7 @@ ScanResult scan_folder(const fs::path& folder) {
     if (it->is_regular_file(ec)) files.push_back(it->path().string());
   if (ec) throw IoError("cannot list DICOM folder " + folder.string() + ": " + ec.message());
   std::sort(files.begin(), files.end());
+  for (const std::string& name : files) check_value_lengths(name);
 
   gdcm::Scanner scanner;
   for (const gdcm::Tag& t : {kModality, kManufacturer, kSeriesDescription, kPatientId, kStudyUid, kSeriesUid, kPosition,
@@ -391,7 +507,8 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::filesystem::path& fold
   return summarise(scan);
 }
 
-Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions& options) {
+Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions& options,
+                       const ExamHeaderCheck& check) {
   const ScanResult scan = scan_folder(folder);
   const std::vector<SliceHeader>& files = pick_series(scan, folder, options.series_uid);
 
@@ -403,6 +520,13 @@ Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions&
   grid.spacing_mm[2] =
       check_stacking(slices, {grid.direction[0][2], grid.direction[1][2], grid.direction[2][2]}, options, uid);
   validate_grid(grid, ("DICOM series " + uid).c_str());
+  std::int64_t voxels = 1;  // Rows/Columns parsed from text can be huge: voxel_count() must not overflow
+  for (std::int64_t n : grid.size)
+    if (__builtin_mul_overflow(voxels, n, &voxels) || voxels > (std::int64_t{1} << 40))
+      throw InvalidDicom("DICOM series " + uid + " announces " + std::to_string(grid.size[0]) + " x " +
+                         std::to_string(grid.size[1]) + " x " + std::to_string(grid.size[2]) +
+                         " voxels (more than 2^40)");
+  if (check) check(grid, 2);  // CT and MR slices store 16 bits (read_slice converts each slice on its own)
   exam.image.voxels.resize(static_cast<std::size_t>(grid.voxel_count()));
   const std::size_t per_slice = static_cast<std::size_t>(grid.size[0] * grid.size[1]);
   std::string stored;  // the first slice's; each slice is converted with its own pixel format and rescale

@@ -1,6 +1,7 @@
 #pragma once
 // Reading exams into psm::Exam (LPS mm, float intensities, rescale applied). ITK stays inside the .cpp files.
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -9,14 +10,19 @@
 
 namespace psm {
 
+//! Called once the exam's header is read and checked, with its grid and the stored bytes per voxel, before any voxel
+//! is allocated (the memory budget of pipeline/limits.h); it throws to refuse the exam.
+using ExamHeaderCheck = std::function<void(const Grid& grid, int stored_bytes_per_voxel)>;
+
 //! Reads a NIfTI (.nii, .nii.gz), NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd) file or a DICOM series folder.
 //! Geometry (origin, spacing, direction) is kept exactly as ITK reports it in LPS. Any scalar pixel type is converted
 //! to float. \throw InputNotFound, IoError (unreadable, truncated, unknown format), InvalidExam (2-D, bad spacing,
 //! non-scalar pixels), InvalidDicom (see read_dicom_series).
-Exam read_exam(const std::filesystem::path& path, const IngestOptions& options);
+Exam read_exam(const std::filesystem::path& path, const IngestOptions& options, const ExamHeaderCheck& check = {});
 
 //! Reads one image file (not DICOM). Same errors as read_exam.
-Exam read_image_file(const std::filesystem::path& file, const IngestOptions& options);
+Exam read_image_file(const std::filesystem::path& file, const IngestOptions& options,
+                     const ExamHeaderCheck& check = {});
 
 //! One DICOM series found in a folder.
 struct DicomSeriesInfo {
@@ -33,7 +39,8 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::filesystem::path& fold
 //! slice normal, and rejects with InvalidDicom: an empty folder, several series without series_uid, an unknown
 //! series_uid, missing slices or uneven slice steps (beyond slice_step_tolerance_rel), gantry tilt (beyond
 //! max_gantry_tilt_deg), multi-frame files, and modalities other than CT/MR. Rescale slope/intercept are applied.
-Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions& options);
+Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions& options,
+                       const ExamHeaderCheck& check = {});
 
 //! Voxel type written to disk. Int16 rounds to the nearest integer and clamps to [-32768, 32767] (CT HU).
 enum class StoredType { Float32, Int16 };

@@ -141,6 +141,77 @@ void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem
   }
 }
 
+//! ITK's NIfTI reader takes the direction from the header's sform (sform_code > 0) or qform (quaternion and pixdim)
+//! through an SVD that abort()s the process on a NaN or infinite entry (vnl's assert_finite). Those fields of a
+//! NIfTI-1 header (either byte order) must be finite and of plausible size (|v| <= 1e12) before ITK reads it.
+void check_nifti_geometry(const std::filesystem::path& file, const std::filesystem::path& shown) {
+  const std::string ext = lower_extension(shown);
+  if (ext != ".nii" && ext != ".nii.gz") return;
+  gzFile gz = gzopen(file.c_str(), "rb");  // reads plain files as they are, too
+  if (!gz) throw IoError("cannot open " + shown.string());
+  unsigned char head[348];
+  const int got = gzread(gz, head, sizeof head);
+  gzclose(gz);
+  if (got < static_cast<int>(sizeof head)) return;  // too short: ITK's reader and check_nifti_length report it
+  std::int32_t size = 0;
+  std::memcpy(&size, head, 4);
+  const bool swapped = size != 348;
+  if (swapped && static_cast<std::int32_t>(__builtin_bswap32(static_cast<std::uint32_t>(size))) != 348) return;
+  auto f32 = [&](int off) {
+    std::uint32_t bits;
+    std::memcpy(&bits, head + off, 4);
+    if (swapped) bits = __builtin_bswap32(bits);
+    float v;
+    std::memcpy(&v, &bits, 4);
+    return v;
+  };
+  auto i16 = [&](int off) {
+    std::uint16_t bits;
+    std::memcpy(&bits, head + off, 2);
+    if (swapped) bits = __builtin_bswap16(bits);
+    return static_cast<std::int16_t>(bits);
+  };
+  auto require = [&](int off, int count, const char* field) {
+    for (int i = 0; i < count; ++i) {
+      const float v = f32(off + 4 * i);
+      if (!std::isfinite(v) || std::abs(v) > 1e12f) {
+        std::ostringstream s;
+        s << "exam has a non-finite or implausible NIfTI " << field << "[" << i << "] = " << v
+          << " (the orientation cannot be computed): " << shown.string();
+        throw InvalidExam(s.str());
+      }
+    }
+  };
+  require(76, 4, "pixdim");  // qfac and the three spacings
+  if (i16(252) != 0) require(256, 6, "quatern/qoffset");
+  if (i16(254) != 0) require(280, 12, "srow");
+}
+
+//! MetaIO reads NDims as a double and then loops that many times per array field: "NDims = 1e308" hangs it. NDims
+//! (and ElementNumberOfChannels) must be whole numbers in [1, 16] before MetaIO reads the header.
+void check_metaimage_header(const std::filesystem::path& file, const std::filesystem::path& shown) {
+  const std::string ext = lower_extension(shown);
+  if (ext != ".mha" && ext != ".mhd") return;
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
+  for (int n = 0; n < 1000 && std::getline(in, line); ++n) {
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) continue;
+    std::string key = line.substr(0, eq);
+    key.erase(key.find_last_not_of(" \t\r") + 1);
+    key.erase(0, key.find_first_not_of(" \t"));
+    if (key == "ElementDataFile") break;
+    if (key != "NDims" && key != "ElementNumberOfChannels") continue;
+    const std::string value = line.substr(eq + 1);
+    char* end = nullptr;
+    const double v = std::strtod(value.c_str(), &end);
+    while (end && (*end == ' ' || *end == '\t' || *end == '\r')) ++end;
+    if (end == value.c_str() || (end && *end != '\0') || !(v >= 1 && v <= 16) || v != std::floor(v))
+      throw InvalidExam("exam " + shown.string() + " has " + key + " = '" + value.substr(0, 40) +
+                        "' (expected a whole number from 1 to 16)");
+  }
+}
+
 //! ImageIO for `file` with its header read and checked before any voxel is allocated.
 itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const std::filesystem::path& shown,
                                        const char* what) {
@@ -151,6 +222,8 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
                   "): " + shown.string());
   io->SetFileName(file.string());
   check_nrrd_spacing(file, shown);
+  check_nifti_geometry(file, shown);
+  check_metaimage_header(file, shown);
   try {
     io->ReadImageInformation();
   } catch (const itk::ExceptionObject& e) {
@@ -167,6 +240,8 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
       throw InvalidExam(std::string(what) + " is " + std::to_string(dims) + "-D with " +
                         std::to_string(io->GetDimensions(a)) + " samples along axis " + std::to_string(a) +
                         " (time series?): psmesh needs one 3-D volume: " + shown.string());
+  if (io->GetComponentType() == itk::IOComponentEnum::UNKNOWNCOMPONENTTYPE)  // GetComponentSize() would throw
+    throw InvalidExam(std::string(what) + " has an unknown voxel type: " + shown.string());
   if (io->GetNumberOfComponents() != 1)
     throw InvalidExam(std::string(what) + " has " + std::to_string(io->GetNumberOfComponents()) +
                       " components per voxel, psmesh needs scalar voxels: " + shown.string());
@@ -288,8 +363,24 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
     if (!std::filesystem::exists(raw, ec))
       throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " does not exist");
     have = std::filesystem::file_size(raw, ec);
+  } else if (data_file != "LIST" && data_file.rfind("LIST ", 0) != 0 && !data_file.empty()) {
+    // A file pattern "name%03d.raw min max [step]": MetaIO divides by the step (SIGFPE on 0), so check its form.
+    std::istringstream words(data_file);
+    std::vector<std::string> w;
+    for (std::string t; words >> t;) w.push_back(t);
+    auto integer = [](const std::string& t, long& v) {
+      char* end = nullptr;
+      v = std::strtol(t.c_str(), &end, 10);
+      return !t.empty() && *end == '\0';
+    };
+    long lo = 0, hi = 0, step = 1;
+    if (w.size() < 3 || w.size() > 4 || !integer(w[1], lo) || !integer(w[2], hi) ||
+        (w.size() == 4 && !integer(w[3], step)) || step == 0 || (hi - lo) / step < 0 || (hi - lo) / step > 100000)
+      throw IoError("exam " + shown.string() + " has a malformed ElementDataFile pattern '" + data_file.substr(0, 100) +
+                    "' (expected: name%d.raw first last [step], step not 0)");
+    return;  // the files of the pattern: left to MetaIO
   } else {
-    return;  // slice lists and patterns: left to MetaIO
+    return;  // slice lists: left to MetaIO
   }
   const std::uint64_t need = compressed ? compressed_size : io->GetImageSizeInBytes();
   if (have < need)
@@ -307,7 +398,8 @@ void convert(const std::vector<char>& raw, std::vector<T>& out) {
 //! The voxels of the whole 3-D image, read by the ImageIO straight into the result (float files) or through one
 //! buffer of the stored type (others): no ITK image in between, so the peak is the result plus the stored data.
 template <class T>
-Image<T> read_voxels(const std::filesystem::path& shown, itk::ImageIOBase* io, const char* what) {
+Image<T> read_voxels(const std::filesystem::path& shown, itk::ImageIOBase* io, const char* what,
+                     const ExamHeaderCheck& check) {
   Image<T> out;
   Grid& g = out.grid;
   const unsigned dims = io->GetNumberOfDimensions();
@@ -323,6 +415,19 @@ Image<T> read_voxels(const std::filesystem::path& shown, itk::ImageIOBase* io, c
     g.spacing_mm[a] = io->GetSpacing(a);
     const auto column = io->GetDirection(a);
     for (unsigned r = 0; r < 3; ++r) g.direction[r][a] = r < column.size() ? column[r] : (r == a ? 1.0 : 0.0);
+  }
+  // Sizes beyond int64 or whose product overflows (NRRD and MetaImage sizes are 64-bit): Grid::voxel_count(), the
+  // header check's estimate and the allocation below would wrap, and a small buffer would take a large read.
+  std::int64_t voxels = 1;
+  for (unsigned a = 0; a < 3; ++a)
+    if (io->GetDimensions(a) > (itk::SizeValueType{1} << 40) ||
+        __builtin_mul_overflow(voxels, g.size[a], &voxels) || voxels > (std::int64_t{1} << 40))
+      throw InvalidExam(std::string(what) + " header announces " + std::to_string(io->GetDimensions(0)) + " x " +
+                        std::to_string(io->GetDimensions(1)) + " x " + std::to_string(io->GetDimensions(2)) +
+                        " voxels (more than 2^40): " + shown.string());
+  if (check) {
+    validate_grid(g, (std::string(what) + " " + shown.string()).c_str());
+    check(g, static_cast<int>(io->GetComponentSize()));
   }
   out.voxels.resize(static_cast<std::size_t>(g.voxel_count()));
   using C = itk::IOComponentEnum;
@@ -376,26 +481,30 @@ struct Loaded {
 };
 
 template <class T>
-Loaded<T> load_checked(const std::filesystem::path& given, const char* what) {
+Loaded<T> load_checked(const std::filesystem::path& given, const char* what, const ExamHeaderCheck& check = {}) {
   check_readable(given, what);
   const IsolatedPath isolated(given);
   const std::filesystem::path& file = isolated.path();
   const CerrCapture quiet;
-  auto io = open_checked(file, given, what);
-  check_nifti_length(file, given);
-  check_metaimage_length(file, given, io.GetPointer());
-  Loaded<T> out;
-  out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
-  out.format = format_of(io.GetPointer());
-  out.image = read_voxels<T>(given, io.GetPointer(), what);
-  validate_grid(out.image.grid, (std::string(what) + " " + given.string()).c_str());
-  return out;
+  try {
+    auto io = open_checked(file, given, what);
+    check_nifti_length(file, given);
+    check_metaimage_length(file, given, io.GetPointer());
+    Loaded<T> out;
+    out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
+    out.format = format_of(io.GetPointer());
+    out.image = read_voxels<T>(given, io.GetPointer(), what, check);
+    validate_grid(out.image.grid, (std::string(what) + " " + given.string()).c_str());
+    return out;
+  } catch (const itk::ExceptionObject& e) {  // any ITK call the steps above do not wrap themselves
+    throw IoError(std::string(what) + " cannot be read: " + given.string() + ": " + itk_bridge::one_line(e));
+  }
 }
 
 }  // namespace
 
-Exam read_image_file(const std::filesystem::path& given, const IngestOptions& options) {
-  Loaded<float> loaded = load_checked<float>(given, "exam");
+Exam read_image_file(const std::filesystem::path& given, const IngestOptions& options, const ExamHeaderCheck& check) {
+  Loaded<float> loaded = load_checked<float>(given, "exam", check);
   Exam exam;
   exam.image = std::move(loaded.image);
   for (float v : exam.image.voxels)

@@ -44,6 +44,16 @@ double parse_number(const std::string& t, const std::string& where) {
   return *v;
 }
 
+//! node[key] as a string, `fallback` when absent. \throw InvalidSeeds when present but not a string (nlohmann's
+//! value() would throw its own type_error, which is not a psm::Error).
+std::string string_field(const json& node, const char* key, const std::string& fallback, const std::string& where) {
+  const auto it = node.find(key);
+  if (it == node.end()) return fallback;
+  if (!it->is_string())
+    throw InvalidSeeds(where + ": '" + key + "' must be a string, got " + std::string(it->type_name()));
+  return it->get<std::string>();
+}
+
 OrganSeeds& organ_entry(SeedSet& set, const std::string& organ, const std::string& source) {
   for (auto& o : set)
     if (o.organ == organ) return o;
@@ -69,17 +79,20 @@ SeedSet read_markups_json(const std::filesystem::path& file, const std::optional
   SeedSet out;
   for (const auto& node : doc["markups"]) {
     if (!node.is_object()) continue;
-    const Frame frame = parse_frame(node.value("coordinateSystem", std::string("LPS")), where);
-    const std::string units = node.value("coordinateUnits", std::string("mm"));
+    const Frame frame = parse_frame(string_field(node, "coordinateSystem", "LPS", where), where);
+    const std::string units = string_field(node, "coordinateUnits", "mm", where);
     if (units != "mm") throw InvalidSeeds(where + ": coordinateUnits '" + units + "' (only mm is supported)");
-    const std::string name = organ ? *organ : organ_from_node_name(node.value("name", std::string("organ")));
+    const std::string name = organ ? *organ : organ_from_node_name(string_field(node, "name", "organ", where));
     if (name.empty()) throw InvalidSeeds(where + ": markups node has an empty name; pass --organ");
     if (!node.contains("controlPoints") || !node["controlPoints"].is_array()) continue;
     OrganSeeds& entry = organ_entry(out, name, file.string());
     int index = 0;
     for (const auto& cp : node["controlPoints"]) {
       ++index;
-      const std::string status = cp.value("positionStatus", std::string("defined"));
+      if (!cp.is_object())
+        throw InvalidSeeds(where + ": control point " + std::to_string(index) + " is not an object (got " +
+                           std::string(cp.type_name()) + ")");
+      const std::string status = string_field(cp, "positionStatus", "defined", where);
       if (status != "defined") continue;
       const std::string label = cp.contains("label") && cp["label"].is_string() ? cp["label"].get<std::string>()
                                                                                   : std::to_string(index);

@@ -9,6 +9,7 @@
 #include "export/ply.h"
 #include "export/preview.h"
 #include "pipeline/errors.h"
+#include "pipeline/sys_error.h"
 #include "pipeline/pipeline_data.h"
 #include "pipeline/text.h"
 #include "stages/ingest/read_exam.h"
@@ -207,9 +208,11 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
                           {"converged", r.converged},
                           {"convergence_mm", r.convergence_mm},
                           {"history", history_json(r)}};
+    errno = 0;
     std::ofstream f(seg_dir / "history.json");
     f << doc.dump(1) << "\n";
-    if (!f) throw OutputError("cannot write " + (seg_dir / "history.json").string());
+    f.close();
+    if (!f) throw OutputError("cannot write " + (seg_dir / "history.json").string() + ": " + system_reason());
     ctx.output("segment/history.json");
   }
 

@@ -4,9 +4,11 @@
 
 #include <unistd.h>
 
+#include <cstring>
 #include <fstream>
 
 #include "pipeline/errors.h"
+#include "pipeline/limits.h"
 #include "pipeline/sha256.h"
 #include "stages/ingest/read_exam.h"
 #include "support/test_support.h"
@@ -202,4 +204,44 @@ TEST_CASE("bad input: command-line usage errors", "[bad-input]") {
   REQUIRE(r.exit_code == static_cast<int>(ExitCode::Usage));
   REQUIRE_THAT(r.err, Catch::Contains("usage error"));
   REQUIRE(test::run_cli({}).exit_code == static_cast<int>(ExitCode::Usage));
+}
+
+TEST_CASE("bad input: exam over the memory budget (--max-memory)", "[bad-input][limits]") {
+  const auto& f = fixture();
+  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--max-memory", "1"}, ExitCode::ResourceLimit,
+                 "would need an estimated");
+}
+
+TEST_CASE("bad input: a header announcing a huge exam is refused before its voxels are allocated",
+          "[bad-input][limits]") {
+  // A complete (sparse) NIfTI file of 32767 x 32767 x 32 int16 voxels: every length check passes, and reading it would
+  // take 128 GiB as float. The estimate from the header refuses it under the default budget (75 % of RAM).
+  const auto& f = fixture();
+  const fs::path huge = f.dir / "huge.nii";
+  {
+    std::string h(352, '\0');
+    auto put = [&h](std::size_t off, const auto& v) { std::memcpy(&h[off], &v, sizeof v); };
+    put(0, std::int32_t{348});
+    const std::int16_t dim[8] = {3, 32767, 32767, 32, 1, 1, 1, 1};
+    for (int a = 0; a < 8; ++a) put(40 + 2 * static_cast<std::size_t>(a), dim[a]);
+    put(70, std::int16_t{4});   // DT_INT16
+    put(72, std::int16_t{16});  // bitpix
+    const float pixdim[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+    for (int a = 0; a < 8; ++a) put(76 + 4 * static_cast<std::size_t>(a), pixdim[a]);
+    put(108, 352.f);  // vox_offset
+    put(112, 1.f);    // scl_slope
+    h.replace(344, 4, std::string("n+1\0", 4));
+    write_text(huge, h);
+    fs::resize_file(huge, 352 + 32767ULL * 32767ULL * 32ULL * 2ULL);  // sparse: no disk used
+  }
+  REQUIRE(physical_memory_mb() < 160.0 * 1024.0);  // 75 % of it must be below the ~128 GiB estimated
+  expect_failure({huge.string(), "--seeds", f.seeds.string()}, ExitCode::ResourceLimit,
+                 "would need an estimated");
+  fs::remove(huge);
+}
+
+TEST_CASE("bad input: a run over its time limit (--timeout) stops with nothing written", "[bad-input][limits]") {
+  const auto& f = fixture();
+  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--timeout", "0.05"}, ExitCode::Timeout,
+                 "longer than its time limit of 0.05 s (--timeout)");
 }

@@ -11,7 +11,7 @@
 TEST_CASE("README lists every exit code with its name", "[cli]") {
   const std::string readme = psm::test::read_file(std::string(PSMESH_SOURCE_DIR) + "/README.md");
   REQUIRE(!readme.empty());
-  for (int code = 0; code <= static_cast<int>(psm::ExitCode::BatchIncomplete); ++code) {
+  for (int code = 0; code <= static_cast<int>(psm::ExitCode::Timeout); ++code) {
     const std::string name = psm::exit_code_name(static_cast<psm::ExitCode>(code));
     INFO("exit code " << code << " (" << name << ")");
     REQUIRE(name != "unknown");
