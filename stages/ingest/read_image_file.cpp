@@ -257,6 +257,9 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
   return io;
 }
 
+//! Deflate expands at most 1032:1 (RFC 1951: a 258-byte match costs at least 2 bits of a fixed Huffman block).
+constexpr std::uint64_t kMaxDeflateRatio = 1032;
+
 //! The ISIZE field of a gzip file's trailer: the uncompressed length modulo 2^32 (of the last member).
 std::uint32_t gzip_trailer_size(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary | std::ios::ate);
@@ -305,11 +308,15 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
   const std::uint64_t need = static_cast<std::uint64_t>(vox_offset) +
                              voxels * static_cast<std::uint64_t>(std::max<std::int16_t>(i16(72), 8)) / 8;
   std::uint64_t have = got > 0 ? static_cast<std::uint64_t>(got) : 0;
+  std::error_code ec;
   if (ext == ".nii") {
-    std::error_code ec;
     have = std::filesystem::file_size(file, ec);
-  } else if (gzip_trailer_size(file) == static_cast<std::uint32_t>(need)) {
-    have = need;  // the gzip trailer's ISIZE (length mod 2^32) agrees: no need to decompress the whole file twice
+  } else if (gzip_trailer_size(file) == static_cast<std::uint32_t>(need) &&
+             need / kMaxDeflateRatio <= std::filesystem::file_size(file, ec)) {
+    // The gzip trailer's ISIZE (length mod 2^32) agrees, and deflate could expand the file that far: no need to
+    // decompress the whole file twice. (A small file whose ISIZE matches a header announcing gigabytes modulo 2^32
+    // is counted below, and refused as truncated.)
+    have = need;
   } else {
     std::vector<char> buf(1 << 20);
     int n = 0;

@@ -1,14 +1,13 @@
 // The README's bad-input table, one test per row, through the real CLI: each gets a one-line error naming the
 // problem and its own exit code, nothing crashes, and the previous good output folder is left exactly as it was.
-#include <catch2/catch.hpp>
-
 #include <unistd.h>
+#include <zlib.h>
 
+#include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
 
 #include "pipeline/errors.h"
-#include "pipeline/limits.h"
 #include "pipeline/sha256.h"
 #include "stages/ingest/read_exam.h"
 #include "support/test_support.h"
@@ -44,8 +43,8 @@ const Fixture& fixture() {
     x.good_out = x.dir / "good";
     // The good asset only has to exist: the stages up to preprocess make one in a second, where a whole run takes
     // ten (and a minute under the sanitizers) in every one of these test processes.
-    const auto r = test::run_cli({"preprocess", x.exam.string(), "--seeds", x.seeds.string(), "-o",
-                                  x.good_out.string(), "--quiet", "--preprocess.smooth.iterations", "1"});
+    const auto r = test::run_cli({"preprocess", x.exam.string(), "--seeds", x.seeds.string(), "-o", x.good_out.string(),
+                                  "--quiet", "--preprocess.smooth.iterations", "1"});
     if (r.exit_code != 0) FAIL("fixture run failed: " << r.err);
     x.good_hash = sha256_tree(x.good_out);
     return x;
@@ -66,14 +65,15 @@ void expect_failure(std::vector<std::string> args, ExitCode code, const std::str
   REQUIRE(r.err.rfind("psmesh: error: ", 0) == 0);
   REQUIRE(std::count(r.err.begin(), r.err.end(), '\n') == 1);  // one line
   REQUIRE_THAT(r.err, Catch::Contains(message_part));
-  REQUIRE(sha256_tree(f.good_out) == f.good_hash);  // the previous good asset is untouched
+  REQUIRE(sha256_tree(f.good_out) == f.good_hash);     // the previous good asset is untouched
   for (const auto& e : fs::directory_iterator(f.dir))  // and no staging folder is left behind
     REQUIRE(e.path().filename().string().find("psmesh-staging") == std::string::npos);
 }
 
 std::string mha_header(const std::string& ndims, const std::string& size, const std::string& spacing) {
-  return "ObjectType = Image\nNDims = " + ndims + "\nDimSize = " + size + "\nElementType = MET_SHORT\nElementSpacing = " +
-         spacing + "\nElementByteOrderMSB = False\nElementDataFile = LOCAL\n";
+  return "ObjectType = Image\nNDims = " + ndims + "\nDimSize = " + size +
+         "\nElementType = MET_SHORT\nElementSpacing = " + spacing +
+         "\nElementByteOrderMSB = False\nElementDataFile = LOCAL\n";
 }
 
 }  // namespace
@@ -153,8 +153,7 @@ TEST_CASE("bad input: empty DICOM folder", "[bad-input]") {
 }
 
 TEST_CASE("bad input: seeds outside the volume", "[bad-input]") {
-  expect_failure({fixture().exam.string(), "--seed", "organ:0,0,500"}, ExitCode::InvalidSeeds,
-                 "outside the volume");
+  expect_failure({fixture().exam.string(), "--seed", "organ:0,0,500"}, ExitCode::InvalidSeeds, "outside the volume");
 }
 
 TEST_CASE("bad input: seed in air", "[bad-input]") {
@@ -177,8 +176,8 @@ TEST_CASE("bad input: unknown config key", "[bad-input]") {
 
 TEST_CASE("bad input: out-of-range parameter", "[bad-input]") {
   const auto& f = fixture();
-  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--preprocess.crop.margin_mm", "-5"},
-                 ExitCode::Config, "'preprocess.crop.margin_mm' = -5.0: out of range (allowed: [0, 1000], unit mm)");
+  expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--preprocess.crop.margin_mm", "-5"}, ExitCode::Config,
+                 "'preprocess.crop.margin_mm' = -5.0: out of range (allowed: [0, 1000], unit mm)");
 }
 
 TEST_CASE("bad input: output folder not writable", "[bad-input]") {
@@ -212,32 +211,53 @@ TEST_CASE("bad input: exam over the memory budget (--max-memory)", "[bad-input][
                  "would need an estimated");
 }
 
-TEST_CASE("bad input: a header announcing a huge exam is refused before its voxels are allocated",
+namespace {
+
+//! A NIfTI-1 header (352 bytes with the extension flag) of int16 voxels of size `dim`, 1 mm, scl_slope 1.
+std::string nifti_header(std::int16_t ni, std::int16_t nj, std::int16_t nk) {
+  std::string h(352, '\0');
+  auto put = [&h](std::size_t off, const auto& v) { std::memcpy(&h[off], &v, sizeof v); };
+  put(0, std::int32_t{348});
+  const std::int16_t dim[8] = {3, ni, nj, nk, 1, 1, 1, 1};
+  for (int a = 0; a < 8; ++a) put(40 + 2 * static_cast<std::size_t>(a), dim[a]);
+  put(70, std::int16_t{4});                                                    // DT_INT16
+  put(72, std::int16_t{16});                                                   // bitpix
+  for (int a = 0; a < 8; ++a) put(76 + 4 * static_cast<std::size_t>(a), 1.f);  // pixdim
+  put(108, 352.f);                                                             // vox_offset
+  put(112, 1.f);                                                               // scl_slope
+  h.replace(344, 4, std::string("n+1\0", 4));
+  return h;
+}
+
+}  // namespace
+
+TEST_CASE("bad input: a complete exam over the memory budget is refused from its header, before allocation",
           "[bad-input][limits]") {
-  // A complete (sparse) NIfTI file of 32767 x 32767 x 32 int16 voxels: every length check passes, and reading it would
-  // take 128 GiB as float. The estimate from the header refuses it under the default budget (75 % of RAM).
+  // A complete (sparse) 1024 x 1024 x 512 int16 NIfTI: every length check passes; read as float it would take 2 GiB
+  // and the run an estimated 6 GiB or more. With a 2000 MiB budget the header alone refuses it.
   const auto& f = fixture();
-  const fs::path huge = f.dir / "huge.nii";
-  {
-    std::string h(352, '\0');
-    auto put = [&h](std::size_t off, const auto& v) { std::memcpy(&h[off], &v, sizeof v); };
-    put(0, std::int32_t{348});
-    const std::int16_t dim[8] = {3, 32767, 32767, 32, 1, 1, 1, 1};
-    for (int a = 0; a < 8; ++a) put(40 + 2 * static_cast<std::size_t>(a), dim[a]);
-    put(70, std::int16_t{4});   // DT_INT16
-    put(72, std::int16_t{16});  // bitpix
-    const float pixdim[8] = {1, 1, 1, 1, 1, 1, 1, 1};
-    for (int a = 0; a < 8; ++a) put(76 + 4 * static_cast<std::size_t>(a), pixdim[a]);
-    put(108, 352.f);  // vox_offset
-    put(112, 1.f);    // scl_slope
-    h.replace(344, 4, std::string("n+1\0", 4));
-    write_text(huge, h);
-    fs::resize_file(huge, 352 + 32767ULL * 32767ULL * 32ULL * 2ULL);  // sparse: no disk used
-  }
-  REQUIRE(physical_memory_mb() < 160.0 * 1024.0);  // 75 % of it must be below the ~128 GiB estimated
-  expect_failure({huge.string(), "--seeds", f.seeds.string()}, ExitCode::ResourceLimit,
+  const fs::path big = f.dir / "big.nii";
+  write_text(big, nifti_header(1024, 1024, 512));
+  fs::resize_file(big, 352 + 1024ULL * 1024ULL * 512ULL * 2ULL);  // sparse: no disk used
+  expect_failure({big.string(), "--seeds", f.seeds.string(), "--max-memory", "2000"}, ExitCode::ResourceLimit,
                  "would need an estimated");
-  fs::remove(huge);
+  fs::remove(big);
+}
+
+TEST_CASE("bad input: a small .nii.gz whose header announces 16384 x 16384 x 64 voxels is refused as truncated",
+          "[bad-input][limits]") {
+  // 352 + 2^35 bytes announced; the gzip trailer holds the length modulo 2^32, i.e. 352, which matches. Deflate
+  // cannot expand 100 bytes to 32 GiB, so psmesh counts the stream instead of trusting the trailer.
+  const auto& f = fixture();
+  const fs::path lying = f.dir / "lying.nii.gz";
+  {
+    const std::string h = nifti_header(16384, 16384, 64);
+    gzFile gz = gzopen(lying.c_str(), "wb");
+    REQUIRE(gz != nullptr);
+    REQUIRE(gzwrite(gz, h.data(), static_cast<unsigned>(h.size())) == static_cast<int>(h.size()));
+    REQUIRE(gzclose(gz) == Z_OK);
+  }
+  expect_failure({lying.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable, "truncated or corrupt");
 }
 
 TEST_CASE("bad input: a run over its time limit (--timeout) stops with nothing written", "[bad-input][limits]") {
