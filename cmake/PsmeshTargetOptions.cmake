@@ -5,7 +5,11 @@ function(psmesh_target_options target)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
   if(PSMESH_SANITIZE)
-    target_compile_options(${target} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+    # Every UB check halts, except pointer-overflow, which is recoverable so that tests/sanitizers/ubsan.supp can
+    # suppress it in ITK's headers (itkConstNeighborhoodIterator offsets a null pointer); halt_on_error=1 in the
+    # Makefile still ends the program on any unsuppressed report.
+    target_compile_options(${target} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                             -fno-sanitize-recover=undefined -fsanitize-recover=pointer-overflow)
     target_link_options(${target} PRIVATE -fsanitize=address,undefined)
   endif()
 endfunction()

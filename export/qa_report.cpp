@@ -84,8 +84,9 @@ svg.plot .grid{stroke:#ddd}svg.plot .threshold{stroke:#b00020;stroke-dasharray:4
 svg.plot .mean{fill:none;stroke:#2a9d3a;stroke-width:1.5}svg.plot .tick{font-size:11px;fill:#444}ul.warnings li{margin:2px 0}
 )css";
 
-//! The value at `path` inside j, or null when a key is missing.
-const json* at(const json& j, std::initializer_list<const char*> path) {
+//! The value at `path` (a range of keys) inside j, or null when a key is missing.
+template <class Keys>
+const json* at_path(const json& j, const Keys& path) {
   const json* v = &j;
   for (const char* key : path) {
     if (!v->is_object() || !v->contains(key)) return nullptr;
@@ -93,6 +94,8 @@ const json* at(const json& j, std::initializer_list<const char*> path) {
   }
   return v;
 }
+
+const json* at(const json& j, std::initializer_list<const char*> path) { return at_path(j, path); }
 
 std::string text_of(const json* v) {
   if (v == nullptr || v->is_null()) return "&ndash;";
@@ -145,7 +148,9 @@ const StageReport* stage_named(const RunReport& run, const std::string& name) {
 //! One row of a transposed table: a measure, then one cell per column object.
 struct Row {
   const char* label;
-  std::initializer_list<const char*> path;
+  //! Owned: an initializer_list member would point into the braced list's temporary array, gone once the vector of
+  //! rows is built (AddressSanitizer: stack-use-after-scope).
+  std::vector<const char*> path;
   Want want = Want::Any;
 };
 
@@ -156,7 +161,7 @@ std::string transposed_table(const std::vector<const json*>& columns, const std:
   s += "</tr>\n";
   for (const Row& r : rows) {
     s += std::string("<tr><th>") + r.label + "</th>";
-    for (const json* c : columns) s += cell(at(*c, r.path), r.want);
+    for (const json* c : columns) s += cell(at_path(*c, r.path), r.want);
     s += "</tr>\n";
   }
   return s + "</table>\n";
