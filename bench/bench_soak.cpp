@@ -8,8 +8,6 @@
 //
 // (`make soak` does both.) Exit code 0 when every run succeeded and the resident memory after the last run is within
 // 10 % + 16 MiB of that after run 10 (the allocator's working set settles over the first runs); 1 otherwise.
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -18,19 +16,10 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/limits.h"  // current_rss_mb: the same reading as the run watchdog's
 #include "psmesh/psmesh.h"
 
 namespace {
-
-double rss_mb() {
-  std::FILE* f = std::fopen("/proc/self/statm", "r");
-  long size = 0, resident = 0;
-  if (!f) return 0.0;
-  const int n = std::fscanf(f, "%ld %ld", &size, &resident);
-  std::fclose(f);
-  return n == 2 ? static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1024.0 * 1024.0)
-                : 0.0;
-}
 
 int usage() {
   std::cerr << "usage: bench_soak EXAM SEEDS OUTPUT_DIR [--runs N] [--config FILE] [--csv FILE]\n";
@@ -66,14 +55,14 @@ int main(int argc, char** argv) {
     out.open(csv);
     out << "run,wall_s,rss_mb,peak_rss_mb\n";
   }
-  const double before = rss_mb();
+  const double before = psm::current_rss_mb();
   for (int r = 1; r <= runs; ++r) {
     const psmesh::RunResult result = psmesh::run(request);
     if (!result.ok) {
       std::cerr << "run " << r << " failed (exit code " << result.exit_code << "): " << result.error << "\n";
       return 1;
     }
-    rss.push_back(rss_mb());
+    rss.push_back(psm::current_rss_mb());
     if (out) out << r << "," << result.wall_s << "," << rss.back() << "," << result.peak_rss_mb << "\n" << std::flush;
     std::printf("run %d/%d: %.2f s, resident %.1f MiB (peak %.1f MiB)\n", r, runs, result.wall_s, rss.back(),
                 result.peak_rss_mb);

@@ -35,6 +35,12 @@ std::string mib(double v) {
   return s.str();
 }
 
+//! "2000 MiB (--max-memory)" or "18.0 GiB (75 % of RAM; raise it with --max-memory)".
+std::string budget_text(const LimitsOptions& limits, double budget_mb) {
+  return mib(budget_mb) +
+         (limits.max_memory_mb > 0.0 ? " (--max-memory)" : " (75 % of RAM; raise it with --max-memory)");
+}
+
 }  // namespace
 
 double physical_memory_mb() {
@@ -99,13 +105,11 @@ MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std:
 void check_memory_estimate(const MemoryEstimate& e, const LimitsOptions& limits, const std::string& exam) {
   const double budget = memory_budget_mb(limits);
   if (e.peak_mb() <= budget) return;
-  throw ResourceLimitError(
-      exam + " would need an estimated " + mib(e.peak_mb()) + " (" + e.describe() + "; " +
-      std::to_string(e.exam_voxels) + " exam voxels, " + std::to_string(e.work_voxels) +
-      " work voxels) but the memory budget is " + mib(budget) +
-      (limits.max_memory_mb > 0.0 ? " (--max-memory)" : " (75 % of RAM; raise it with --max-memory)") +
-      "; crop tighter (preprocess.crop.margin_mm) or resample coarser "
-      "(preprocess.resample.target_spacing_mm)");
+  throw ResourceLimitError(exam + " would need an estimated " + mib(e.peak_mb()) + " (" + e.describe() + "; " +
+                           std::to_string(e.exam_voxels) + " exam voxels, " + std::to_string(e.work_voxels) +
+                           " work voxels) but the memory budget is " + budget_text(limits, budget) +
+                           "; crop tighter (preprocess.crop.margin_mm) or resample coarser "
+                           "(preprocess.resample.target_spacing_mm)");
 }
 
 RunWatchdog::RunWatchdog(const LimitsOptions& limits, const std::atomic<bool>* caller_cancel,
@@ -159,9 +163,7 @@ void RunWatchdog::loop() {
         reason_code_ = static_cast<int>(ExitCode::Timeout);
       } else if (rss > budget_mb_) {
         reason_ = "the run used " + mib(rss) + " of memory" + (stage_.empty() ? "" : " in the " + stage_ + " stage") +
-                  ", over its budget of " + mib(budget_mb_) +
-                  (limits_.max_memory_mb > 0.0 ? " (--max-memory)" : " (75 % of RAM; raise it with --max-memory)") +
-                  "; nothing was written";
+                  ", over its budget of " + budget_text(limits_, budget_mb_) + "; nothing was written";
         reason_code_ = static_cast<int>(ExitCode::ResourceLimit);
       }
       if (reason_code_ != 0) stop_.store(true);

@@ -19,11 +19,8 @@ std::filesystem::path fresh_dir(const std::string& name) {
   return dir;
 }
 
-CliResult run_cli(const std::vector<std::string>& args) {
-  const auto dir = std::filesystem::path(PSMESH_TEST_TMP) / "cli-capture";
-  std::filesystem::create_directories(dir);
-  const std::string tag = std::to_string(::getpid()) + "-" + std::to_string(std::rand());
-  const auto out_file = dir / ("out-" + tag), err_file = dir / ("err-" + tag);
+int spawn_cli(const std::vector<std::string>& args, const std::filesystem::path& out_file,
+              const std::filesystem::path& err_file) {
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("fork failed");
   if (pid == 0) {
@@ -42,6 +39,15 @@ CliResult run_cli(const std::vector<std::string>& args) {
     ::execv(exe.c_str(), argv.data());
     ::_exit(127);
   }
+  return pid;
+}
+
+CliResult run_cli(const std::vector<std::string>& args) {
+  const auto dir = std::filesystem::path(PSMESH_TEST_TMP) / "cli-capture";
+  std::filesystem::create_directories(dir);
+  const std::string tag = std::to_string(::getpid()) + "-" + std::to_string(std::rand());
+  const auto out_file = dir / ("out-" + tag), err_file = dir / ("err-" + tag);
+  const pid_t pid = spawn_cli(args, out_file, err_file);
   int status = 0;
   ::waitpid(pid, &status, 0);
   CliResult r;

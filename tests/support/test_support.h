@@ -19,6 +19,11 @@ struct CliResult {
 //! Runs the built psmesh executable with `args` (no shell interpretation), capturing stdout and stderr.
 CliResult run_cli(const std::vector<std::string>& args);
 
+//! Starts the built psmesh executable with `args` without waiting for it: stdout and stderr into the files, stdin
+//! /dev/null. Returns its pid (for waitpid, kill).
+int spawn_cli(const std::vector<std::string>& args, const std::filesystem::path& out_file,
+              const std::filesystem::path& err_file);
+
 //! ../shared/data ($PSMESH_DATA, else the configured PSMESH_DATA_DIR). Defined in tests/data/ only.
 std::filesystem::path data_dir();
 

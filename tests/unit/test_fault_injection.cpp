@@ -5,7 +5,6 @@
 //
 // The disk tests mount a small tmpfs in a private mount namespace (unshare -m as root, unshare -rm otherwise), so
 // they need util-linux's unshare and either root or unprivileged user namespaces.
-#include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -53,25 +52,6 @@ std::vector<std::string> run_args(const fs::path& out) {
   const Small& s = small();
   return {"run", s.exam.string(), "--seeds", s.seeds.string(), "--config", s.config.string(),
           "-o",  out.string(),    "--quiet", "--force"};
-}
-
-//! Starts the CLI with `args` (output discarded); returns its pid.
-pid_t spawn_cli(const std::vector<std::string>& args) {
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    std::vector<char*> argv;
-    std::string exe = PSMESH_CLI_PATH;
-    argv.push_back(exe.data());
-    std::vector<std::string> copy = args;
-    for (auto& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const int null = ::open("/dev/null", O_WRONLY);
-    ::dup2(null, 1);
-    ::dup2(null, 2);
-    ::execv(exe.c_str(), argv.data());
-    ::_exit(127);
-  }
-  return pid;
 }
 
 std::vector<std::string> entries(const fs::path& dir) {
@@ -129,7 +109,7 @@ TEST_CASE("a run killed with SIGKILL at random points leaves the previous asset 
   std::string hash = good_hash;
   for (int k = 0; k < 8; ++k) {
     const double delay = when(rng);
-    const pid_t pid = spawn_cli(run_args(asset));
+    const pid_t pid = test::spawn_cli(run_args(asset), "/dev/null", "/dev/null");
     REQUIRE(pid > 0);
     std::this_thread::sleep_for(std::chrono::duration<double>(delay));
     ::kill(pid, SIGKILL);
