@@ -28,6 +28,11 @@ find_package(ITK 5.2 REQUIRED COMPONENTS
   ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta ITKIOGDCM ITKGDCM ITKIOPNG
   ITKImageGrid ITKImageIntensity ITKAnisotropicSmoothing ITKSmoothing
   ITKRegionGrowing ITKLevelSets ITKLabelVoting ITKLabelMap ITKMathematicalMorphology ITKThresholding)
+include(PsmeshItkClangShim)
+if(PSMESH_ITK_CLANG_SHIM)
+  # Every C++ translation unit of a clang build (only macros: harmless where ITK is not included).
+  add_compile_options("$<$<COMPILE_LANGUAGE:CXX>:SHELL:-include ${PSMESH_ITK_CLANG_SHIM}>")
+endif()
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)

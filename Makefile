@@ -1,7 +1,7 @@
 # The README's two commands: `make demo` (the main job on the bundled phantom) and `make test` (the test suite).
 # Both install the Debian dependencies first (scripts/install-deps.sh, idempotent) and build with CMake + Ninja.
 BUILD ?= build
-ASAN_BUILD ?= build-asan
+ASAN_BUILD ?= build-asan-clang
 TSAN_BUILD ?= build-tsan
 FUZZ_BUILD ?= build-fuzz
 JOBS ?= $(shell nproc)
@@ -24,12 +24,13 @@ demo: build
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
-# The unit tests built with -fsanitize=address,undefined: every test except the end-to-end pipeline runs on the
-# phantom (ctest label e2e) and the real-exam tests, which `make test` runs. Run before landing a change; CI leaves it
-# out to stay under 30 minutes (a second build of everything takes 14 minutes on 2 cores).
+# The unit tests built by clang with -fsanitize=address,undefined (clang: half gcc's compile time under the
+# sanitizers, measured on the CGAL-heavy files): every test except the end-to-end pipeline runs on the phantom
+# (ctest label e2e) and the real-exam tests, which `make test` runs.
 sanitize-test: deps
-	@cmake -S . -B $(ASAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Debug "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1" \
-	  -DPSMESH_SANITIZE=ON -DPSMESH_BUILD_BENCH=OFF -DPSMESH_BUILD_DATA_TESTS=OFF >/dev/null
+	@CC=clang-14 CXX=clang++-14 cmake -S . -B $(ASAN_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Debug \
+	  "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1" -DPSMESH_SANITIZE=ON -DPSMESH_BUILD_BENCH=OFF -DPSMESH_BUILD_DATA_TESTS=OFF \
+	  -DCGAL_DO_NOT_WARN_ABOUT_CMAKE_BUILD_TYPE=TRUE >/dev/null
 	@cmake --build $(ASAN_BUILD) -j $(JOBS)
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
 	  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:suppressions=$(CURDIR)/tests/sanitizers/ubsan.supp \

@@ -14,7 +14,11 @@ target_include_directories(psmesh_api PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/psmesh/detail>)
 target_link_libraries(psmesh_api PUBLIC nlohmann_json::nlohmann_json PRIVATE psmesh_lib)
 # Only psmesh:: symbols are exported; the static internals (and their copies of CGAL, TetGen glue) stay private.
-target_link_options(psmesh_api PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+target_link_options(psmesh_api PRIVATE -Wl,--exclude-libs,ALL)
+if(NOT PSMESH_SANITIZE)
+  # Every symbol resolved at link time; not under the sanitizers: clang leaves its ASan/UBSan runtime to the program.
+  target_link_options(psmesh_api PRIVATE -Wl,--no-undefined)
+endif()
 
 # The headers psmesh/psmesh.h includes: pipeline/config.h and the options structs (no Eigen, ITK or CGAL).
 set(PSMESH_API_DETAIL_HEADERS

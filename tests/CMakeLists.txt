@@ -21,9 +21,18 @@ target_compile_definitions(psmesh_test_support PUBLIC
 file(GLOB PSMESH_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
 add_executable(psmesh_tests $<TARGET_OBJECTS:psmesh_test_support> ${PSMESH_TEST_SOURCES})
 psmesh_target_options(psmesh_tests)
+if(PSMESH_SANITIZE)
+  # The test bodies at -O0 (compile time: Catch's assertion macros under the sanitizers); the code under test and
+  # the shared fixtures keep the build type's -O1.
+  target_compile_options(psmesh_tests PRIVATE -O0)
+endif()
 target_link_libraries(psmesh_tests PRIVATE psmesh_test_support psmesh_cli_commands)
 add_dependencies(psmesh_tests psmesh psmesh_api)  # test_install_package installs both
-catch_discover_tests(psmesh_tests TEST_SPEC "~[e2e]~[.]" PROPERTIES TIMEOUT 600)
+catch_discover_tests(psmesh_tests TEST_SPEC "~[e2e]~[.]~[qa_report]" PROPERTIES TIMEOUT 600)
+# The QA page's test cases share one in-process pipeline run of the phantom (test_qa_report.cpp, phantom_run()): one
+# ctest entry runs them all in one process, so the run is made once, not once per case (about 100 s each under ASan).
+add_test(NAME "QA report: every [qa_report] test case on one in-process phantom run" COMMAND psmesh_tests "[qa_report]")
+set_tests_properties("QA report: every [qa_report] test case on one in-process phantom run" PROPERTIES TIMEOUT 900)
 catch_discover_tests(psmesh_tests TEST_SPEC "[e2e]" PROPERTIES TIMEOUT 900 LABELS e2e)
 
 # Tests on the real exams in ../shared/data (or $PSMESH_DATA). Without the folder they are reported as not run

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -21,6 +22,7 @@
 
 #include "pipeline/errors.h"
 #include "pipeline/geometry.h"
+#include "pipeline/isolated.h"
 #include "stages/ingest/read_exam.h"
 
 namespace psm {
@@ -89,13 +91,22 @@ double parse_number(const std::string& text, double fallback) {
   return (end == text.c_str() || !std::isfinite(v)) ? fallback : v;
 }
 
+//! "(0020,0032)"
+std::string tag_text(std::uint32_t group, std::uint32_t element) {
+  std::ostringstream s;
+  s << "(" << std::hex << std::setfill('0') << std::setw(4) << group << "," << std::setw(4) << element << ")";
+  return s.str();
+}
+
 //! GDCM allocates an element's declared value length before it reads the value, so a file of a few bytes declaring a
 //! 4 GB element takes 4 GB, and a lying length after the pixel data trips an assert() in gdcm::ImageReader
 //! (fuzz/regressions/exam_dicom/). This walks the element headers of a DICOM file (the meta group, then the data set in
 //! its transfer syntax, into sequences and items, over the pixel data's fragments, to the end of the file) and rejects
-//! a value length beyond the end of the file with IoError. Where an explicit VR is missing it reads on as implicit VR,
-//! as GDCM does. It returns quietly where it cannot follow (no "DICM" and no group 0008 first, deflated data sets, a
-//! malformed fragment list): GDCM then reads or rejects the file itself.
+//! a value length beyond the end of the file with IoError, as it does a file that ends inside its meta group (GDCM
+//! assert()s) and an explicit VR that DICOM does not define (GDCM's Scanner then reads on misaligned and takes the
+//! bytes of a later value as a length: 1.5 GB for a 730-byte file). Where an explicit VR is missing (not two capital
+//! letters) it reads on as implicit VR, as GDCM does. It returns quietly where it cannot follow (no "DICM" and no
+//! group 0008 first, deflated data sets, a malformed fragment list): GDCM then reads or rejects the file itself.
 void check_value_lengths(const fs::path& file) {
   std::error_code ec;
   const std::uint64_t size = fs::file_size(file, ec);
@@ -127,8 +138,14 @@ void check_value_lengths(const fs::path& file) {
                      (std::uint32_t{b[3]} << 24);
   };
   std::string syntax;
-  while (pos + 8 <= size) {
-    if (!read_at(pos, h, 8)) return;
+  auto corrupt = [&](const std::string& what) {
+    return IoError("DICOM file " + file.string() + " is corrupt: " + what + " (byte " + std::to_string(pos) + ")");
+  };
+  while (pos < size) {
+    if (pos + 8 > size || !read_at(pos, h, 8)) {
+      if (meta) throw corrupt("it ends inside its file meta information");
+      return;
+    }
     if (meta && (h[0] | (h[1] << 8)) != 0x0002) {  // the data set starts: its transfer syntax applies
       meta = false;
       while (!syntax.empty() && (syntax.back() == '\0' || syntax.back() == ' ')) syntax.pop_back();
@@ -151,12 +168,15 @@ void check_value_lengths(const fs::path& file) {
       const std::string vr{static_cast<char>(h[4]), static_cast<char>(h[5])};
       static const std::string kKnown =
           "AE AS AT CS DA DS DT FD FL IS LO LT OB OD OF OL OV OW PN SH SL SQ SS ST SV TM UC UI UL UN UR US UT UV";
-      if (meta && (kKnown.find(vr) == std::string::npos || kKnown.find(vr) % 3 != 0))  // GDCM assert()s on these
-        throw IoError("DICOM file " + file.string() + " is corrupt: unknown VR '" + vr +
-                      "' in its file meta information (byte " + std::to_string(pos) + ")");
+      if (kKnown.find(vr) == std::string::npos || kKnown.find(vr) % 3 != 0)
+        throw corrupt("unknown value representation '" + vr + "' " +
+                      (meta ? std::string("in its file meta information") : "in element " + tag_text(group, element)));
       static const char* const kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
       if (std::find_if(std::begin(kLong), std::end(kLong), [&](const char* v) { return vr == v; }) != std::end(kLong)) {
-        if (!read_at(pos + 8, h + 8, 4)) return;
+        if (!read_at(pos + 8, h + 8, 4)) {
+          if (meta) throw corrupt("it ends inside its file meta information");
+          return;
+        }
         length = u32(h + 8);
         pos += 12;
       } else {
@@ -184,13 +204,10 @@ void check_value_lengths(const fs::path& file) {
       if (length == 0xFFFFFFFFu) continue;  // the elements after the pixel data follow
     }
     if (length == 0xFFFFFFFFu) continue;  // undefined length: the nested items follow
-    if (length > size - pos) {
-      std::ostringstream s;
-      s << "DICOM file " << file.string() << " is corrupt: element (" << std::hex << std::setfill('0') << std::setw(4)
-        << group << "," << std::setw(4) << element << std::dec << ") at byte " << pos << " declares " << length
-        << " bytes, the file has " << (size - pos) << " left";
-      throw IoError(s.str());
-    }
+    if (length > size - pos)
+      throw IoError("DICOM file " + file.string() + " is corrupt: element " + tag_text(group, element) + " at byte " +
+                    std::to_string(pos) + " declares " + std::to_string(length) + " bytes, the file has " +
+                    std::to_string(size - pos) + " left");
     if (meta && group == 0x0002 && element == 0x0010 && length <= 64) {
       syntax.assign(static_cast<std::size_t>(length), '\0');
       if (!read_at(pos, reinterpret_cast<unsigned char*>(syntax.data()), syntax.size())) return;
@@ -201,25 +218,14 @@ void check_value_lengths(const fs::path& file) {
   }
 }
 
-ScanResult scan_folder(const fs::path& folder) {
-  std::error_code ec;
-  if (!fs::exists(folder, ec)) throw InputNotFound("DICOM folder " + folder.string() + " does not exist");
-  if (!fs::is_directory(folder, ec)) throw IoError(folder.string() + " is not a folder (expected a DICOM series)");
-
-  gdcm::Directory::FilenamesType files;
-  for (auto it = fs::recursive_directory_iterator(folder, fs::directory_options::skip_permission_denied, ec);
-       !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
-    if (it->is_regular_file(ec)) files.push_back(it->path().string());
-  if (ec) throw IoError("cannot list DICOM folder " + folder.string() + ": " + ec.message());
-  std::sort(files.begin(), files.end());
-  for (const std::string& name : files) check_value_lengths(name);
-
+//! GDCM's Scanner over `files` (every file already through check_value_lengths).
+ScanResult scan_headers(const gdcm::Directory::FilenamesType& files) {
   gdcm::Scanner scanner;
   for (const gdcm::Tag& t : {kModality, kManufacturer, kSeriesDescription, kPatientId, kStudyUid, kSeriesUid, kPosition,
                              kOrientation, kFrames, kRows, kColumns, kPixelSpacing, kIntercept, kSlope})
     scanner.AddTag(t);
   ScanResult result;
-  if (files.empty() || !scanner.Scan(files)) return result;
+  if (!scanner.Scan(files)) return result;
 
   for (const std::string& name : files) {
     if (!scanner.IsKey(name.c_str())) continue;
@@ -245,6 +251,84 @@ ScanResult scan_folder(const fs::path& folder) {
     result.series[h.series_uid].push_back(std::move(h));
   }
   return result;
+}
+
+//! What a child may allocate while reading headers or decoding slices (beyond what it inherits), MiB: GDCM holds one
+//! file's elements, one slice's pixel data and its decoded copy; a batch of decoded slices goes to a SharedBuffer.
+constexpr std::size_t kReaderMemoryMiB = 2048;
+
+//! The scan's answer through the child's pipe: length-prefixed fields ("5:liver"), numbers as text (%.17g: exact).
+void put(std::string& out, const std::string& field) {
+  out += std::to_string(field.size());
+  out += ':';
+  out += field;
+}
+std::string number(double v) {
+  char b[40];
+  std::snprintf(b, sizeof b, "%.17g", v);
+  return b;
+}
+std::string take(const std::string& in, std::size_t& pos) {
+  const std::size_t colon = in.find(':', pos);
+  if (colon == std::string::npos) throw InternalError("malformed DICOM scan answer");
+  const std::size_t n = std::stoul(in.substr(pos, colon - pos));
+  if (colon + 1 + n > in.size()) throw InternalError("malformed DICOM scan answer");
+  pos = colon + 1 + n;
+  return in.substr(colon + 1, n);
+}
+
+std::string encode(const ScanResult& scan) {
+  std::string out;
+  put(out, std::to_string(scan.dicom_files));
+  for (const auto& [uid, slices] : scan.series)
+    for (const SliceHeader& h : slices)
+      for (const std::string& f : {h.file.string(), h.modality, h.manufacturer, h.description, h.patient_id,
+                                   h.study_uid, h.series_uid, h.position, h.orientation, h.pixel_spacing,
+                                   std::to_string(h.frames), std::to_string(h.rows), std::to_string(h.columns),
+                                   number(h.slope), number(h.intercept)})
+        put(out, f);
+  return out;
+}
+
+ScanResult decode(const std::string& in) {
+  ScanResult scan;
+  std::size_t pos = 0;
+  scan.dicom_files = std::stoul(take(in, pos));
+  while (pos < in.size()) {
+    SliceHeader h;
+    h.file = take(in, pos);
+    for (std::string* f : {&h.modality, &h.manufacturer, &h.description, &h.patient_id, &h.study_uid, &h.series_uid,
+                           &h.position, &h.orientation, &h.pixel_spacing})
+      *f = take(in, pos);
+    h.frames = std::stol(take(in, pos));
+    h.rows = std::stol(take(in, pos));
+    h.columns = std::stol(take(in, pos));
+    h.slope = std::strtod(take(in, pos).c_str(), nullptr);
+    h.intercept = std::strtod(take(in, pos).c_str(), nullptr);
+    scan.series[h.series_uid].push_back(std::move(h));
+  }
+  return scan;
+}
+
+ScanResult scan_folder(const fs::path& folder) {
+  std::error_code ec;
+  if (!fs::exists(folder, ec)) throw InputNotFound("DICOM folder " + folder.string() + " does not exist");
+  if (!fs::is_directory(folder, ec)) throw IoError(folder.string() + " is not a folder (expected a DICOM series)");
+
+  gdcm::Directory::FilenamesType files;
+  for (auto it = fs::recursive_directory_iterator(folder, fs::directory_options::skip_permission_denied, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
+    if (it->is_regular_file(ec)) files.push_back(it->path().string());
+  if (ec) throw IoError("cannot list DICOM folder " + folder.string() + ": " + ec.message());
+  std::sort(files.begin(), files.end());
+  for (const std::string& name : files) check_value_lengths(name);
+  ScanResult result;
+  if (files.empty()) return result;
+  // GDCM's Scanner runs in a child process: a file it assert()s on or over-allocates for ends the child, not psmesh.
+  const std::string answer = run_isolated([&] { return encode(scan_headers(files)); },
+                                          {.what = "reading the DICOM headers in " + folder.string(),
+                                           .memory_limit_mib = kReaderMemoryMiB});
+  return decode(answer);
 }
 
 void require_images(const ScanResult& scan, const fs::path& folder) {
@@ -530,9 +614,25 @@ Exam read_dicom_series(const std::filesystem::path& folder, const IngestOptions&
   exam.image.voxels.resize(static_cast<std::size_t>(grid.voxel_count()));
   const std::size_t per_slice = static_cast<std::size_t>(grid.size[0] * grid.size[1]);
   std::string stored;  // the first slice's; each slice is converted with its own pixel format and rescale
-  for (std::size_t k = 0; k < slices.size(); ++k) {
-    const std::string t = read_slice(*slices[k].header, exam.image.voxels.data() + k * per_slice, per_slice);
-    if (k == 0) stored = t;
+  // GDCM decodes in child processes too, a batch of slices (up to 64 MiB of floats) each, through shared memory.
+  const std::size_t slice_bytes = per_slice * sizeof(float);
+  const std::size_t batch = std::max<std::size_t>(1, (std::size_t{64} << 20) / slice_bytes);
+  SharedBuffer shared(std::min(batch, slices.size()) * slice_bytes);
+  for (std::size_t k0 = 0; k0 < slices.size(); k0 += batch) {
+    const std::size_t k1 = std::min(slices.size(), k0 + batch);
+    const std::string types = run_isolated(
+        [&] {
+          std::string t;
+          for (std::size_t k = k0; k < k1; ++k)
+            t += read_slice(*slices[k].header, static_cast<float*>(shared.data()) + (k - k0) * per_slice, per_slice) +
+                 "\n";
+          return t;
+        },
+        {.what = "decoding the DICOM pixel data of " + slices[k0].header->file.string() +
+                 (k1 - k0 > 1 ? " and the next " + std::to_string(k1 - k0 - 1) + " slices" : std::string()),
+         .memory_limit_mib = kReaderMemoryMiB});
+    std::memcpy(exam.image.voxels.data() + k0 * per_slice, shared.data(), (k1 - k0) * slice_bytes);
+    if (k0 == 0) stored = types.substr(0, types.find('\n'));
   }
 
   const SliceHeader& first = *slices.front().header;

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/errors.h"
+#include "pipeline/sys_error.h"
 #include "pipeline/text.h"
 
 namespace psm {
@@ -215,10 +216,12 @@ void write_markups_json(const OrganSeeds& seeds, const std::filesystem::path& fi
          {"coordinateUnits", "mm"},
          {"name", seeds.organ + "_seeds"},
          {"controlPoints", points}}}}};
+  errno = 0;
   std::ofstream out(file);
-  if (!out) throw OutputError("cannot write seed file " + file.string());
+  if (!out) throw OutputError("cannot write seed file " + file.string() + ": " + system_reason());
   out << doc.dump(1) << '\n';
-  if (!out) throw OutputError("cannot write seed file " + file.string());
+  out.flush();
+  if (!out) throw OutputError("cannot write seed file " + file.string() + ": " + system_reason());
 }
 
 }  // namespace psm

@@ -6,9 +6,12 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 
+#include "fuzz/fuzz_inputs.h"
 #include "pipeline/errors.h"
 #include "pipeline/sha256.h"
+#include "psmesh/version.h"
 #include "stages/ingest/read_exam.h"
 #include "support/test_support.h"
 
@@ -150,6 +153,21 @@ TEST_CASE("bad input: empty DICOM folder", "[bad-input]") {
   fs::create_directories(f.dir / "empty_dicom");
   expect_failure({(f.dir / "empty_dicom").string(), "--seeds", f.seeds.string()}, ExitCode::InvalidDicom,
                  "no DICOM files");
+}
+
+TEST_CASE("bad input: a DICOM folder whose file makes GDCM assert()", "[bad-input]") {
+  // fuzz/regressions/exam_dicom/gdcm_assert_vr16_fallback.bin: two files; GDCM's header scan aborts on the first. It
+  // runs in a child process (pipeline/isolated.h), so psmesh reports it in one line and leaves the asset alone.
+  const auto& f = fixture();
+  std::ifstream in(fs::path(PSMESH_SOURCE_DIR) / "fuzz/regressions/exam_dicom/gdcm_assert_vr16_fallback.bin",
+                   std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  REQUIRE(bytes.size() > 100);
+  const fs::path folder = psm::fuzz::dicom_input(f.dir / "gdcm_assert", bytes);
+  expect_failure({folder.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
+                 "reading the DICOM headers in " + folder.string() +
+                     " failed: the reader was ended by signal 6 (Aborted, an assertion or abort inside the "
+                     "third-party reader); the input is corrupt or not supported: ");
 }
 
 TEST_CASE("bad input: seeds outside the volume", "[bad-input]") {

@@ -210,7 +210,17 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
         // a lying length after the pixel data: gdcm::ImageReader's retry hit assert(is.good()) and abort()ed
         {"gdcm_assert_lying_length_after_pixel_data.bin", {psm::ExitCode::InputUnreadable, "declares 17965 bytes"}},
         // VR "SI" in the file meta information: gdcm::ReadExplicitDataElement's assert(0 && "Should not happen")
-        {"gdcm_assert_unknown_meta_vr.bin", {psm::ExitCode::InputUnreadable, "unknown VR 'SI' in its file meta"}},
+        {"gdcm_assert_unknown_meta_vr.bin",
+         {psm::ExitCode::InputUnreadable, "unknown value representation 'SI' in its file meta information"}},
+        // a file that ends inside its meta group: the same assert in gdcm::ReadExplicitDataElement
+        {"gdcm_assert_truncated_meta.bin", {psm::ExitCode::InputUnreadable, "ends inside its file meta information"}},
+        // VR "MR" in a data set: gdcm::Scanner read on misaligned and allocated the 1.5 GB that the bytes "0.7\\" of a
+        // later value spell as a length (three files; each one alone read fine)
+        {"gdcm_scanner_oom_unknown_vr.bin",
+         {psm::ExitCode::InputUnreadable, "unknown value representation 'MR' in element (0020,0032)"}},
+        // GDCM's "VR16bits" retry on a buggy file: assert(0 && "Should not happen") in VR16ExplicitDataElement, now
+        // inside the child process that reads the headers (pipeline/isolated.h)
+        {"gdcm_assert_vr16_fallback.bin", {psm::ExitCode::InputUnreadable, "the reader was ended by signal 6"}},
     };
     const auto n = replay("exam_dicom", expected, [&](const std::string& bytes, const fs::path& dir) {
       (void)psm::read_dicom_series(psm::fuzz::dicom_input(dir, bytes), psm::IngestOptions{},

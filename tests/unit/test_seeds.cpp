@@ -52,6 +52,9 @@ TEST_CASE("Markups JSON: LPS kept, RAS converted, organ from the node name", "[s
   const SeedSet back = read_markups_json(dir / "out.mrk.json");
   REQUIRE(back[0].organ == "spleen");
   REQUIRE(back[0].points[0].lps_mm == ras[0].points[0].lps_mm);
+  // a failed write names the file and the system's reason
+  REQUIRE_THROWS_WITH(write_markups_json(ras[0], dir / "missing" / "out.mrk.json"),
+                      Catch::Contains("cannot write seed file") && Catch::Contains("No such file or directory"));
 }
 
 TEST_CASE("Markups JSON errors", "[seeds]") {
