@@ -18,6 +18,8 @@
 #include <sstream>
 #include <thread>
 
+#include <nlohmann/json.hpp>
+
 #include "pipeline/errors.h"
 #include "pipeline/sha256.h"
 #include "psmesh/version.h"
@@ -86,6 +88,23 @@ std::string in_mount_namespace(const fs::path& script) {
   return out;
 }
 
+//! A whole asset: asset.json, report.json and the QA page, and every file asset.json lists with its size and SHA-256.
+bool complete_asset(const fs::path& asset) {
+  for (const char* name : {"asset.json", "report.json", "qa_report.html"})
+    if (!fs::exists(asset / name)) return false;
+  std::ifstream in(asset / "asset.json");
+  const nlohmann::json manifest = nlohmann::json::parse(in, nullptr, false);
+  if (manifest.is_discarded() || !manifest.contains("files") || manifest["files"].empty()) return false;
+  for (const auto& f : manifest["files"]) {
+    const fs::path file = asset / f.at("path").get<std::string>();
+    std::error_code ec;
+    if (!fs::is_regular_file(file, ec) || fs::file_size(file, ec) != f.at("bytes").get<std::uintmax_t>() ||
+        sha256_file(file) != f.at("sha256").get<std::string>())
+      return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 TEST_CASE("a run killed with SIGKILL at random points leaves the previous asset untouched and no stray files",
@@ -100,13 +119,14 @@ TEST_CASE("a run killed with SIGKILL at random points leaves the previous asset 
   INFO(good.err);
   REQUIRE(good.exit_code == 0);
   const std::string good_hash = sha256_tree(asset);
+  REQUIRE(complete_asset(asset));  // the check a kill after the publish must pass
   const std::vector<std::string> good_entries = entries(parent);  // just "asset"
   REQUIRE(good_entries == std::vector<std::string>{"asset"});
 
   std::mt19937 rng(20261214);  // fixed: the same kill points on every run of the test
   std::uniform_real_distribution<double> when(0.0, 0.9 * run_s);
-  int killed_mid_run = 0;
-  std::string hash = good_hash;
+  int killed_mid_run = 0, killed_after_publish = 0;
+  std::string hash = good_hash, report_hash = sha256_file(asset / "report.json");
   for (int k = 0; k < 8; ++k) {
     const double delay = when(rng);
     const pid_t pid = test::spawn_cli(run_args(asset), "/dev/null", "/dev/null");
@@ -117,17 +137,30 @@ TEST_CASE("a run killed with SIGKILL at random points leaves the previous asset 
     REQUIRE(::waitpid(pid, &status, 0) == pid);
     INFO("kill " << k << " after " << delay << " s of a " << run_s << " s run");
     if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) {
-      ++killed_mid_run;
-      REQUIRE(sha256_tree(asset) == hash);  // a killed run must not have touched the asset
+      const std::string now = sha256_tree(asset);
+      if (now == hash) {
+        ++killed_mid_run;  // killed before its publish: the asset was not touched
+      } else {
+        // Killed after its atomic publish (RENAME_EXCHANGE), while removing the old asset or exiting: the asset is
+        // the new run's, and it must be complete, never a mix (every file asset.json lists, with its SHA-256).
+        ++killed_after_publish;
+        CHECK(complete_asset(asset));
+        CHECK(sha256_file(asset / "report.json") != report_hash);  // a new run's report, not an edit in place
+        hash = now;
+        report_hash = sha256_file(asset / "report.json");
+      }
     } else {
       // It finished before the kill: a complete new asset (report.json differs: it holds clock times).
       REQUIRE(WIFEXITED(status));
       REQUIRE(WEXITSTATUS(status) == 0);
       REQUIRE(fs::exists(asset / "asset.json"));
       hash = sha256_tree(asset);
+      report_hash = sha256_file(asset / "report.json");
     }
   }
-  CHECK(killed_mid_run >= 6);  // the points fall inside the run, not after it
+  INFO(killed_mid_run << " kills before the publish, " << killed_after_publish << " after it");
+  CHECK(killed_mid_run + killed_after_publish >= 6);  // the points fall inside the run, not after its exit
+  CHECK(killed_mid_run >= 4);                         // and most of them before its publish
   // The next run cleans up what the killed ones left (their staging folders) and succeeds.
   const auto after = test::run_cli(run_args(asset));
   INFO(after.err);
