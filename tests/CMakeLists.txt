@@ -32,7 +32,9 @@ catch_discover_tests(psmesh_tests TEST_SPEC "~[e2e]~[.]~[qa_report]" PROPERTIES 
 # The QA page's test cases share one in-process pipeline run of the phantom (test_qa_report.cpp, phantom_run()): one
 # ctest entry runs them all in one process, so the run is made once, not once per case (about 100 s each under ASan).
 add_test(NAME "QA report: every [qa_report] test case on one in-process phantom run" COMMAND psmesh_tests "[qa_report]")
-set_tests_properties("QA report: every [qa_report] test case on one in-process phantom run" PROPERTIES TIMEOUT 900)
+# COST: started first on a clean clone (no ctest cost data yet), so that it does not run alone at the end.
+set_tests_properties("QA report: every [qa_report] test case on one in-process phantom run" PROPERTIES TIMEOUT 900
+                     COST 1000)
 catch_discover_tests(psmesh_tests TEST_SPEC "[e2e]" PROPERTIES TIMEOUT 900 LABELS e2e)
 
 # Tests on the real exams in ../shared/data (or $PSMESH_DATA). Without the folder they are reported as not run
