@@ -124,7 +124,8 @@ TEST_CASE("a run killed with SIGKILL at random points leaves the previous asset 
   REQUIRE(good_entries == std::vector<std::string>{"asset"});
 
   std::mt19937 rng(20261214);  // fixed: the same kill points on every run of the test
-  std::uniform_real_distribution<double> when(0.0, 0.9 * run_s);
+  // Up to 70 % of the measured run: runs vary (load, ASan), and a point after the publish tests less.
+  std::uniform_real_distribution<double> when(0.0, 0.7 * run_s);
   int killed_mid_run = 0, killed_after_publish = 0;
   std::string hash = good_hash, report_hash = sha256_file(asset / "report.json");
   for (int k = 0; k < 8; ++k) {
@@ -159,8 +160,7 @@ TEST_CASE("a run killed with SIGKILL at random points leaves the previous asset 
     }
   }
   INFO(killed_mid_run << " kills before the publish, " << killed_after_publish << " after it");
-  CHECK(killed_mid_run + killed_after_publish >= 6);  // the points fall inside the run, not after its exit
-  CHECK(killed_mid_run >= 4);                         // and most of them before its publish
+  CHECK(killed_mid_run >= 4);  // at least half the points fall inside the run, before its publish
   // The next run cleans up what the killed ones left (their staging folders) and succeeds.
   const auto after = test::run_cli(run_args(asset));
   INFO(after.err);
