@@ -6,7 +6,6 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
-#include <iterator>
 
 #include "fuzz/fuzz_inputs.h"
 #include "pipeline/errors.h"
@@ -159,9 +158,8 @@ TEST_CASE("bad input: a DICOM folder whose file makes GDCM assert()", "[bad-inpu
   // fuzz/regressions/exam_dicom/gdcm_assert_vr16_fallback.bin: two files; GDCM's header scan aborts on the first. It
   // runs in a child process (pipeline/isolated.h), so psmesh reports it in one line and leaves the asset alone.
   const auto& f = fixture();
-  std::ifstream in(fs::path(PSMESH_SOURCE_DIR) / "fuzz/regressions/exam_dicom/gdcm_assert_vr16_fallback.bin",
-                   std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string bytes =
+      test::read_file(fs::path(PSMESH_SOURCE_DIR) / "fuzz/regressions/exam_dicom/gdcm_assert_vr16_fallback.bin");
   REQUIRE(bytes.size() > 100);
   const fs::path folder = psm::fuzz::dicom_input(f.dir / "gdcm_assert", bytes);
   expect_failure({folder.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
