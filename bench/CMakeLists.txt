@@ -8,9 +8,12 @@ foreach(src ${PSMESH_BENCH_SOURCES})
 endforeach()
 # bench_segment_cases runs the psmesh CLI on ../shared/data (see its header comment).
 set(PSMESH_BENCH_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real evaluation cases for bench_segment_cases")
-target_compile_definitions(bench_segment_cases PRIVATE PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
-                                                       PSMESH_DATA_DIR="${PSMESH_BENCH_DATA_DIR}")
-add_dependencies(bench_segment_cases psmesh)
+# bench_segment_trajectory does the same with the meshes of every iteration (accuracy along the deformation).
+foreach(name bench_segment_cases bench_segment_trajectory)
+  target_compile_definitions(${name} PRIVATE PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
+                                             PSMESH_DATA_DIR="${PSMESH_BENCH_DATA_DIR}")
+  add_dependencies(${name} psmesh)
+endforeach()
 # bench_tetrahedralize compares TetGen with CGAL's Mesh_3 on the same surface.
 target_link_libraries(bench_tetrahedralize PRIVATE CGAL::CGAL)
 # bench_soak runs the pipeline through the C++ API (libpsmesh.so), as a build tool would.

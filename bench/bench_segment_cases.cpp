@@ -18,6 +18,7 @@
 
 #include <unistd.h>
 
+#include "bench/real_cases.h"
 #include "stages/evaluate/metrics.h"
 #include "stages/ingest/read_exam.h"
 
@@ -26,7 +27,7 @@ using namespace psm;
 
 namespace {
 
-std::string quote(const std::string& s) { return "'" + s + "'"; }
+using bench::shell_quote;
 
 }  // namespace
 
@@ -45,12 +46,7 @@ int main(int argc, char** argv) {
     std::cerr << "bench_segment_cases: no evaluation data at " << data << "\n";
     return 2;
   }
-  std::vector<fs::path> cases;
-  for (const auto& e : fs::directory_iterator(data))
-    if (fs::exists(e.path() / "image.nii.gz") && fs::exists(e.path() / (organ + ".nii.gz")) &&
-        fs::exists(e.path() / (organ + "_seeds.mrk.json")))
-      cases.push_back(e.path());
-  std::sort(cases.begin(), cases.end());
+  const std::vector<fs::path> cases = bench::cases_with_organ(data, organ);
   const fs::path work = fs::temp_directory_path() / ("psmesh_bench_segment_" + std::to_string(::getpid()));
   fs::create_directories(work);
   nlohmann::json all = nlohmann::json::array();
@@ -59,12 +55,12 @@ int main(int argc, char** argv) {
             << std::setw(7) << "iters" << std::setw(10) << "deform s" << std::setw(9) << "total s" << "  features\n";
   for (const fs::path& c : cases) {
     const fs::path out = work / c.filename();
-    std::string cmd = std::string(PSMESH_CLI_PATH) + " segment " + quote((c / "image.nii.gz").string()) + " --seeds " +
-                      quote((c / (organ + "_seeds.mrk.json")).string()) + " -o " + quote(out.string()) +
+    std::string cmd = std::string(PSMESH_CLI_PATH) + " segment " + shell_quote((c / "image.nii.gz").string()) + " --seeds " +
+                      shell_quote((c / (organ + "_seeds.mrk.json")).string()) + " -o " + shell_quote(out.string()) +
                       " --progress none --set output.write_work_volume=false";
-    for (const auto& s : sets) cmd += " --set " + quote(s);
+    for (const auto& s : sets) cmd += " --set " + shell_quote(s);
     const auto t0 = std::chrono::steady_clock::now();
-    const int rc = std::system((cmd + " 2>" + quote((work / "stderr.txt").string())).c_str());
+    const int rc = std::system((cmd + " 2>" + shell_quote((work / "stderr.txt").string())).c_str());
     const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (rc != 0) {
       std::ifstream err(work / "stderr.txt");

@@ -291,12 +291,27 @@ std::string segment_section(const PipelineData& data, const RunReport& run) {
                            {"static vertices at the end", {"final_labels", "static"}}},
                           "psm-segment");
   }
-  if (data.segmentation && !data.segmentation->history.empty())
-    s += "<figure>" + qa_detail::convergence_svg(*data.segmentation) +
-         "<figcaption>Vertex displacement per iteration (mm, log scale): <span style=\"color:#1f5fbf\">99th "
-         "percentile</span> (the convergence measure), <span style=\"color:#2a9d3a\">mean</span>; dashed: the "
-         "threshold " +
-         format("%.3g", data.segmentation->convergence_mm) + " mm.</figcaption></figure>\n";
+  if (data.segmentation && !data.segmentation->history.empty()) {
+    const DeformResult& r = *data.segmentation;
+    std::string caption;
+    switch (r.convergence_measure) {
+      case ConvergenceMeasure::Volume:
+        caption = "Convergence measure per iteration (log scale): <span style=\"color:#1f5fbf\">the largest relative "
+                  "change of an organ's volume</span>, %; dashed: the threshold " +
+                  format("%.3g", 100.0 * r.convergence_threshold) + " %.";
+        break;
+      case ConvergenceMeasure::Mean:
+      case ConvergenceMeasure::P99: {
+        const bool mean = r.convergence_measure == ConvergenceMeasure::Mean;
+        caption = std::string("Vertex displacement per iteration (mm, log scale): <span style=\"color:#1f5fbf\">") +
+                  (mean ? "mean" : "99th percentile") + "</span> (the convergence measure), <span "
+                  "style=\"color:#2a9d3a\">" + (mean ? "99th percentile" : "mean") + "</span>; dashed: the threshold " +
+                  format("%.3g", r.convergence_threshold) + " mm.";
+        break;
+      }
+    }
+    s += "<figure>" + qa_detail::convergence_svg(r) + "<figcaption>" + caption + "</figcaption></figure>\n";
+  }
   if (s.empty()) s = "<p class=\"missing\">The segment stage did not run.</p>\n";
   return s;
 }

@@ -256,9 +256,18 @@ std::string viewer_html(const PipelineData& data) {
 std::string convergence_svg(const DeformResult& r) {
   if (r.history.empty()) return "";
   const double W = 560, H = 220, left = 56, right = 12, top = 10, bottom = 34;
-  double lo = r.convergence_mm > 0 ? r.convergence_mm : 1e-3, hi = lo;
+  // The convergence measure (blue; the volume change in percent) and, for the displacement measures, the other
+  // displacement statistic (green).
+  const bool volume = r.convergence_measure == ConvergenceMeasure::Volume;
+  const double scale = volume ? 100.0 : 1.0;
+  const double threshold = scale * r.convergence_threshold;
+  auto measure = [&](const IterationRecord& it) { return scale * convergence_value(it, r.convergence_measure); };
+  auto other = [&](const IterationRecord& it) {
+    return r.convergence_measure == ConvergenceMeasure::Mean ? it.p99_displacement_mm : it.mean_displacement_mm;
+  };
+  double lo = threshold > 0 ? threshold : 1e-3, hi = lo;
   for (const IterationRecord& it : r.history)
-    for (double v : {it.p99_displacement_mm, it.mean_displacement_mm})
+    for (double v : {measure(it), volume ? measure(it) : other(it)})
       if (std::isfinite(v) && v > 0) lo = std::min(lo, v), hi = std::max(hi, v);
   const double l0 = std::floor(std::log10(lo)), l1 = std::max(l0 + 1, std::ceil(std::log10(hi)));
   const double n = std::max<double>(1, static_cast<double>(r.history.size()));
@@ -277,13 +286,13 @@ std::string convergence_svg(const DeformResult& r) {
          "\" class=\"tick\" text-anchor=\"end\" dominant-baseline=\"middle\">" + format("%g", std::pow(10.0, l)) +
          "</text>";
   }
-  const std::string yc = format("%.2f", Y(r.convergence_mm));
+  const std::string yc = format("%.2f", Y(threshold));
   s += "<line x1=\"" + format("%.0f", left) + "\" x2=\"" + format("%.0f", W - right) + "\" y1=\"" + yc + "\" y2=\"" +
        yc + "\" class=\"threshold\"/>";
-  for (int series = 0; series < 2; ++series) {
+  for (int series = 0; series < (volume ? 1 : 2); ++series) {
     std::string points;
     for (std::size_t i = 0; i < r.history.size(); ++i) {
-      const double v = series == 0 ? r.history[i].p99_displacement_mm : r.history[i].mean_displacement_mm;
+      const double v = series == 0 ? measure(r.history[i]) : other(r.history[i]);
       if (i > 0) points += ' ';
       points += format("%.2f", X(static_cast<double>(i))) + "," + format("%.2f", Y(v));
     }

@@ -239,7 +239,7 @@ def state_file(stage, payload, key="fuzz-key"):
     """The whole file, as pipeline/stage_state_codec.cpp writes it (raw mode of fuzz_stage_state)."""
     compressed = zlib.compress(payload, 1)
     total = 16 + 8 + 8 + 4 + 4 + 8 + len(stage) + 8 + len(key) + 4
-    h = b"PSMSTATE" + struct.pack("<II", 1, total) + u64(len(payload)) + u64(len(compressed)) + \
+    h = b"PSMSTATE" + struct.pack("<II", 2, total) + u64(len(payload)) + u64(len(compressed)) + \
         struct.pack("<II", zlib.crc32(payload), zlib.crc32(compressed)) + s(stage) + s(key)
     return h + struct.pack("<I", zlib.crc32(h)) + compressed
 
@@ -272,7 +272,8 @@ sphere = struct.pack("<i", 1) + vecs(tetra[:3]) + ints([(1, 2, 1, 2), (0, 2, 0, 
     ints([(0, 1, 2)], 3) + u64(1) + ints([(0,), (1,), (2,)], 1) + \
     ints([(0, 0, -1, -1), (0, 1, -1, -1), (0, 2, -1, -1)], 4)
 mesh = struct.pack("<iid", 0, 0, 5.0) + vecs(tetra[:3]) + u64(3) + bytes([0, 0, 0])
-deform = sphere + u64(1) + mesh + u64(0) + u64(0) + u64(0) + bytes([1]) + struct.pack("<idd", 3, 0.01, 0.5)
+deform = sphere + u64(1) + mesh + u64(0) + u64(0) + u64(0) + bytes([1]) + struct.pack("<i", 3) + bytes([0]) + \
+    struct.pack("<dd", 0.005, 0.5)
 state("segment_deform_result", "segment",
       u64(1) + s("liver") + bytes([1]) + deform + u64(0) + u64(1) + struct.pack("<i", 0) + u64(1) + vecs(tetra[:3]))
 state("export_empty", "export", b"")

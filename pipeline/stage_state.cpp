@@ -290,11 +290,13 @@ LabelCounts get_labels(Decoder& d) {
   return c;
 }
 
-constexpr std::size_t kRecordBytes = 4 + 4 * 8 + 5 * 8 + 4 * 8 + 4 + 7 * 8;
+constexpr std::size_t kRecordBytes = 4 + 6 * 8 + 5 * 8 + 4 * 8 + 4 + 7 * 8;
 
 void put_record(Encoder& e, const IterationRecord& r) {
   e.i32(r.iteration);
-  for (double v : {r.search_length_mm, r.mean_displacement_mm, r.max_displacement_mm, r.p99_displacement_mm}) e.f64(v);
+  for (double v : {r.search_length_mm, r.mean_displacement_mm, r.max_displacement_mm, r.p99_displacement_mm, r.volume_ml,
+                   r.volume_change_rel})
+    e.f64(v);
   put_labels(e, r.labels);
   for (std::int64_t v : {r.border_hits, r.newly_static, r.guard_reverted, r.guard_static}) e.i64(v);
   e.i32(r.guard_rounds);
@@ -305,7 +307,8 @@ void put_record(Encoder& e, const IterationRecord& r) {
 IterationRecord get_record(Decoder& d) {
   IterationRecord r;
   r.iteration = d.i32();
-  for (double* v : {&r.search_length_mm, &r.mean_displacement_mm, &r.max_displacement_mm, &r.p99_displacement_mm})
+  for (double* v : {&r.search_length_mm, &r.mean_displacement_mm, &r.max_displacement_mm, &r.p99_displacement_mm,
+                    &r.volume_ml, &r.volume_change_rel})
     *v = d.f64();
   r.labels = get_labels(d);
   for (std::int64_t* v : {&r.border_hits, &r.newly_static, &r.guard_reverted, &r.guard_static}) *v = d.i64();
@@ -327,7 +330,8 @@ void put_deform_result(Encoder& e, const DeformResult& r) {
   e.pod_vector(r.organ_contacts);
   e.boolean(r.converged);
   e.i32(r.iterations);
-  e.f64(r.convergence_mm);
+  e.u8(static_cast<std::uint8_t>(r.convergence_measure));
+  e.f64(r.convergence_threshold);
   e.f64(r.wall_s);
 }
 
@@ -350,7 +354,10 @@ DeformResult get_deform_result(Decoder& d) {
   }
   r.converged = d.boolean("converged");
   r.iterations = d.i32();
-  r.convergence_mm = d.f64();
+  const std::uint8_t measure = d.u8();
+  check(measure <= static_cast<std::uint8_t>(ConvergenceMeasure::P99), "unknown convergence measure");
+  r.convergence_measure = static_cast<ConvergenceMeasure>(measure);
+  r.convergence_threshold = d.f64();
   r.wall_s = d.f64();
   return r;
 }

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <set>
+#include <sstream>
 
 #include "pipeline/errors.h"
 #include "stages/assemble/mask_surface.h"
@@ -118,10 +119,18 @@ std::string try_union(const std::vector<PartialMesh>& meshes, const UnionFallbac
                                                 .taubin_mu = o.smoothing_taubin_mu});
     SurfaceMesh smoothed = u.surface;
     smoothed.vertices_lps_mm = sm.positions;
-    if (check_surface(smoothed).ok()) {
+    double min_angle = c.min_angle_deg;
+    if (const SurfaceCheck cs = check_surface(smoothed); cs.ok()) {
+      min_angle = cs.min_angle_deg;
       u.surface = std::move(smoothed);
       r.smoothing_iterations = sm.iterations_done;
       r.smoothing_max_move_mm = sm.max_move_mm;
+    }
+    if (min_angle < o.union_min_angle_deg) {
+      std::ostringstream s;
+      s << "union: smallest triangle angle " << min_angle << " deg, below union_min_angle_deg "
+        << o.union_min_angle_deg << " (needles where the dilated meshes graze; TetGen cannot keep such a boundary)";
+      return s.str();
     }
     r.surface = std::move(u.surface);
     r.seam_vertices = std::move(u.curve_vertex_indices);

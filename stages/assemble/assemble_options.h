@@ -39,6 +39,11 @@ struct AssembleOptions {
   double union_margin_mm = 0.4;
   //! Union fallback: isotropic remeshing of the faces within this many rings of the intersection curve (0 = off).
   int union_remesh_rings = 2;
+  //! Union fallback: a result with a triangle angle below this (degrees) is refused and the next path runs.
+  //! Corefinement leaves needles where dilated meshes graze each other, away from the remeshed band; a phantom
+  //! union with a 0.011 deg angle passed validation but TetGen, keeping the boundary (-Y), then returned boundary
+  //! faces up to 0.56 mm off the surface. 0 = off.
+  double union_min_angle_deg = 1.0;
   //! Which paths may run (for tests and diagnosis); the fallbacks run only when the paths before them fail.
   bool try_stitch = true;
   bool try_union = true;
@@ -64,6 +69,8 @@ struct AssembleOptions {
                  "union fallback: overlap given to touching meshes before the CGAL union"),
             integer("union_remesh_rings", union_remesh_rings, 0, 100, "",
                     "union fallback: remesh this many rings around the intersection curve; 0 = off"),
+            real("union_min_angle_deg", union_min_angle_deg, 0.0, 30.0, "deg",
+                 "union fallback: refuse a result with a triangle angle below this; 0 = off"),
             flag("try_stitch", try_stitch, "try the zipper stitch before the union fallback"),
             flag("try_union", try_union, "fall back to the CGAL union when stitching fails"),
             flag("try_mask_surface", try_mask_surface,

@@ -52,6 +52,7 @@ SurfaceCheck check_surface(const SurfaceMesh& mesh) {
   c.valid = v.valid_organ_surface();
   for (const std::string& p : v.problems()) c.reasons += (c.reasons.empty() ? "" : "; ") + p;
   c.volume_mm3 = v.volume_mm3;
+  c.min_angle_deg = v.min_angle_deg;
   return c;
 }
 

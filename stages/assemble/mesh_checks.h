@@ -15,6 +15,7 @@ struct SurfaceCheck {
   bool valid = false;
   std::string reasons;  //!< the problems, "; "-separated; "" when valid
   double volume_mm3 = 0.0;
+  double min_angle_deg = 0.0;  //!< smallest triangle angle
   bool ok() const { return valid; }
   const std::string& problems() const { return reasons; }
 };

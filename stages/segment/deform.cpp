@@ -84,12 +84,26 @@ struct MeshRun {
   double search_s = 0.0, checks_s = 0.0, solve_s = 0.0;
 };
 
+//! Enclosed volume (mm^3) of a closed mesh: divergence theorem, sum of signed tetrahedra from the origin.
+double enclosed_volume(const std::vector<Vec3>& positions, const std::vector<std::array<std::int32_t, 3>>& triangles) {
+  double v = 0.0;
+  for (const auto& t : triangles) {
+    const Vec3& a = positions[static_cast<std::size_t>(t[0])];
+    const Vec3& b = positions[static_cast<std::size_t>(t[1])];
+    const Vec3& c = positions[static_cast<std::size_t>(t[2])];
+    v += dot(a, cross(b, c));
+  }
+  return v / 6.0;
+}
+
 void validate_options(const DeformOptions& o) {
   const auto& it = o.iteration;
   if (!(it.alpha > 0.0 && it.alpha <= 1.0)) throw ConfigError("deform: alpha must be in (0, 1], got " +
                                                               std::to_string(it.alpha));
   if (it.max_iterations < 1) throw ConfigError("deform: max_iterations must be >= 1");
   if (it.convergence_window < 1) throw ConfigError("deform: convergence_window must be >= 1");
+  if (!(it.convergence_volume_rel >= 0.0))
+    throw ConfigError("deform: convergence_volume_rel must be >= 0, got " + std::to_string(it.convergence_volume_rel));
   if (it.guard_static_after < 0)
     throw ConfigError("deform: guard_static_after must be >= 0, got " + std::to_string(it.guard_static_after));
   if (!(it.intermesh_tau >= -1.0 && it.intermesh_tau <= 0.0))
@@ -320,6 +334,24 @@ std::vector<Vec3> vertex_normals(const QuadSphere& sphere, const std::vector<Vec
   return out;
 }
 
+double convergence_value(const IterationRecord& record, ConvergenceMeasure measure) {
+  switch (measure) {
+    case ConvergenceMeasure::Volume: return record.volume_change_rel;
+    case ConvergenceMeasure::Mean: return record.mean_displacement_mm;
+    case ConvergenceMeasure::P99: return record.p99_displacement_mm;
+  }
+  return record.volume_change_rel;
+}
+
+const char* convergence_measure_name(ConvergenceMeasure measure) {
+  switch (measure) {
+    case ConvergenceMeasure::Volume: return "volume";
+    case ConvergenceMeasure::Mean: return "mean";
+    case ConvergenceMeasure::P99: return "p99";
+  }
+  return "volume";
+}
+
 DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, int organ_count,
                     const DeformOptions& options, const Progress& progress, const IterationObserver& observer) {
   const auto t_start = Clock::now();
@@ -373,8 +405,23 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
   const int threads = resolve_threads(options.iteration.threads, static_cast<std::int64_t>(runs.size()));
   const int all_threads = resolve_threads(options.iteration.threads, 1 << 30);
   const int inner_threads = std::max(1, all_threads / static_cast<int>(runs.size()));
-  result.convergence_mm =
-      options.iteration.convergence_mm > 0.0 ? options.iteration.convergence_mm : 0.05 * g.min_spacing_mm();
+  result.convergence_measure = options.iteration.convergence;
+  switch (options.iteration.convergence) {
+    case ConvergenceMeasure::Volume: result.convergence_threshold = options.iteration.convergence_volume_rel; break;
+    case ConvergenceMeasure::Mean:
+    case ConvergenceMeasure::P99:
+      result.convergence_threshold =
+          options.iteration.convergence_mm > 0.0
+              ? options.iteration.convergence_mm
+              : (options.iteration.convergence == ConvergenceMeasure::Mean ? 0.02 : 0.05) * g.min_spacing_mm();
+      break;
+  }
+  auto organ_volumes = [&] {
+    std::vector<double> v(static_cast<std::size_t>(organ_count), 0.0);
+    for (const MeshRun& r : runs) v[static_cast<std::size_t>(r.organ)] += enclosed_volume(r.positions, sphere.triangles);
+    return v;
+  };
+  std::vector<double> volumes = organ_volumes();
   InterMeshOptions inter{.tau = options.iteration.intermesh_tau, .epsilon_mm = 1e-6, .threads = all_threads};
   GuardOptions guard_options;
   guard_options.threads = all_threads;
@@ -496,6 +543,14 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
       std::nth_element(moved.begin(), at, moved.end());
       rec.p99_displacement_mm = *at;
     }
+    {
+      const std::vector<double> now = organ_volumes();
+      for (std::size_t o = 0; o < now.size(); ++o) {
+        rec.volume_ml += now[o] / 1000.0;
+        if (now[o] > 0.0) rec.volume_change_rel = std::max(rec.volume_change_rel, std::abs(now[o] - volumes[o]) / now[o]);
+      }
+      volumes = now;
+    }
     rec.mesh_steps_s = seconds(t0, t1);
     rec.intermesh_s = seconds(t1, t2);
     rec.guard_s = seconds(t2, t3);
@@ -505,7 +560,7 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     if (observer) observer(rec, snapshot());
     progress.report(static_cast<double>(k + 1) / options.iteration.max_iterations);
 
-    still = rec.p99_displacement_mm < result.convergence_mm ? still + 1 : 0;
+    still = convergence_value(rec, result.convergence_measure) < result.convergence_threshold ? still + 1 : 0;
     if (still >= options.iteration.convergence_window) {
       result.converged = true;
       break;

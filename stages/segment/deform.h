@@ -12,9 +12,9 @@
 //   8. psmesh addition: the intersection guard (revert_until_clean) reverts vertices of any triangle pair that still
 //      intersects (inside a mesh or between meshes) to their previous positions, so the configuration after every
 //      iteration is intersection-free by exact predicates whenever the initial one is.
-// Converged when the 99th percentile of the vertex displacements of an iteration stays below convergence_mm for
-// convergence_window iterations in a row (a percentile, not the mean: a mesh still flowing around a concavity is a
-// small share of the vertices, and the mean of the converged majority would stop it early). All results are bit-identical for any thread count.
+// Converged when the convergence measure (IterationOptions::convergence: by default the largest relative change of
+// an organ's enclosed volume in the iteration; or the mean or 99th-percentile vertex displacement) stays below its
+// threshold for convergence_window iterations in a row. All results are bit-identical for any thread count.
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -48,7 +48,9 @@ struct IterationRecord {
   double search_length_mm = 0.0;
   double mean_displacement_mm = 0.0;  //!< over all vertices of all meshes, after the guard
   double max_displacement_mm = 0.0;
-  double p99_displacement_mm = 0.0;   //!< 99th percentile: the convergence measure
+  double p99_displacement_mm = 0.0;   //!< 99th percentile
+  double volume_ml = 0.0;             //!< enclosed volume of all meshes after the iteration
+  double volume_change_rel = 0.0;     //!< largest |dV| / V of an organ in the iteration (V after it)
   LabelCounts labels;
   std::int64_t border_hits = 0;     //!< rays that stopped at the volume border
   std::int64_t newly_static = 0;    //!< vertices made static by the inter-mesh test in this iteration
@@ -77,7 +79,8 @@ struct DeformResult {
   std::vector<ContactPair> organ_contacts;    //!< static pairs between meshes of different organs (all iterations)
   bool converged = false;
   int iterations = 0;
-  double convergence_mm = 0.0;  //!< the threshold used
+  ConvergenceMeasure convergence_measure = ConvergenceMeasure::Volume;
+  double convergence_threshold = 0.0;  //!< the threshold used: relative (Volume) or mm (Mean, P99)
   double wall_s = 0.0;
 };
 
@@ -90,6 +93,10 @@ double initial_radius_mm(const Volume& volume, const Vec3& seed_lps_mm, const Sp
 
 //! Area-weighted vertex normals (unit length; a vertex whose triangles cancel gets the normal of its largest one).
 std::vector<Vec3> vertex_normals(const QuadSphere& sphere, const std::vector<Vec3>& positions);
+
+//! The value `measure` takes on `record`.
+double convergence_value(const IterationRecord& record, ConvergenceMeasure measure);
+const char* convergence_measure_name(ConvergenceMeasure measure);
 
 //! Runs the deformation. organ_count = number of organs; every seed's organ must be in [0, organ_count).
 //! \throw psm::InvalidSeeds (seed outside the volume, two seeds too close to place spheres), psm::InvalidInput,

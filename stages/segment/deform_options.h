@@ -36,12 +36,27 @@ struct SphereOptions {
   }
 };
 
+//! What the convergence test compares with its threshold after every iteration.
+enum class ConvergenceMeasure {
+  //! psmesh default: the largest relative change of an organ's enclosed volume in the iteration, |dV| / V (all
+  //! meshes of the organ). Measured on the five real livers (README "Convergence"), accuracy peaks when the inflation
+  //! has slowed to well under 1 % of the volume per iteration; after that the meshes only creep, a few hundredths of a
+  //! millimetre per vertex and iteration, through boundaries too faint to stop them (Dice fell by 0.01-0.07 from
+  //! there to iteration 150 on all five).
+  Volume,
+  Mean,  //!< the thesis: mean vertex displacement, mm
+  P99,   //!< 99th percentile of the vertex displacements, mm
+};
+
 //! The iteration (METHOD.md §3 steps 5-7 and convergence).
 struct IterationOptions {
   double alpha = 0.5;      //!< eq. 3.5 time step, (0, 1]
   int max_iterations = 150;
-  //! Converged when the 99th percentile of the vertex displacements (mm) of an iteration stays below this for
-  //! convergence_window consecutive iterations; 0 = 0.05 of the smallest voxel spacing.
+  //! Converged when the measure stays below its threshold for convergence_window consecutive iterations.
+  ConvergenceMeasure convergence = ConvergenceMeasure::Volume;
+  //! Threshold of Volume: relative volume change per iteration.
+  double convergence_volume_rel = 0.005;
+  //! Threshold of Mean and P99 (mm); 0 = 0.02 (Mean) or 0.05 (P99) of the smallest voxel spacing.
   double convergence_mm = 0.0;
   int convergence_window = 3;
   //! A vertex whose own position is already a feature point searches backwards along -normal, up to this many
@@ -71,8 +86,16 @@ struct IterationOptions {
   std::vector<Param> params() {
     return {real("alpha", alpha, 1e-3, 1.0, "", "time step: v <- (1 - alpha) v + alpha v'"),
             integer("max_iterations", max_iterations, 1, 100000, "", "iterations at most"),
+            choice("convergence", convergence,
+                   {{ConvergenceMeasure::Volume, "volume"},
+                    {ConvergenceMeasure::Mean, "mean"},
+                    {ConvergenceMeasure::P99, "p99"}},
+                   "convergence measure: volume = largest relative change of an organ's volume per iteration, "
+                   "mean = mean vertex displacement (the thesis), p99 = 99th-percentile vertex displacement"),
+            real("convergence_volume_rel", convergence_volume_rel, 0.0, 1.0, "",
+                 "volume measure: relative volume change per iteration below which an iteration counts as still"),
             real("convergence_mm", convergence_mm, 0.0, 100.0, "mm",
-                 "99th-percentile displacement below which an iteration counts as still; 0 = 0.05 voxel"),
+                 "mean / p99 measure: displacement below which an iteration counts as still; 0 = 0.02 / 0.05 voxel"),
             integer("convergence_window", convergence_window, 1, 1000, "", "still iterations in a row to stop"),
             real("retreat_voxels", retreat_voxels, 0.0, 100.0, "voxels",
                  "vertices inside a feature search backwards this far for the boundary; 0 = off"),
@@ -105,7 +128,8 @@ struct DeformOptions {
 //! Which feature predicates the segment stage uses. Auto picks the modality's documented default (one for CT, one for
 //! MR: see feature_options_for in segment_stage.h); Thesis is the min/max window alone and also turns off the two
 //! search additions (search.skip_bright_mm = 0, search.persist_voxels = 0, search.edge_refine_voxels = 0, search.step_edge_sigmas = 0,
-//! iteration.inflate_solitary = false); Custom uses segment.features.*
+//! iteration.inflate_solitary = false) and converges on the mean vertex displacement (iteration.convergence = mean) as
+//! the thesis does; Custom uses segment.features.*
 //! exactly as configured.
 enum class FeatureProfile { Auto, Thesis, Custom };
 
@@ -120,7 +144,8 @@ struct SegmentOptions {
     return {choice("features_profile", profile,
                    {{FeatureProfile::Auto, "auto"}, {FeatureProfile::Thesis, "thesis"}, {FeatureProfile::Custom, "custom"}},
                    "feature predicates: auto = the modality's default, thesis = min/max window with no "
-                   "bright-run skipping and solitary vertices left to the Laplacian, custom = segment.features.* as set"),
+                   "bright-run skipping, solitary vertices left to the Laplacian and convergence on the mean displacement, "
+                   "custom = segment.features.* as set"),
             real("seam_gap_voxels", seam_gap_voxels, 0.0, 20.0, "voxels",
                  "organ mask: fill gaps up to this wide between the organ's meshes; 0 = plain union")};
   }

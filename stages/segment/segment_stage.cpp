@@ -35,6 +35,8 @@ nlohmann::json history_json(const DeformResult& r) {
                  {"mean_displacement_mm", it.mean_displacement_mm},
                  {"max_displacement_mm", it.max_displacement_mm},
                  {"p99_displacement_mm", it.p99_displacement_mm},
+                 {"volume_ml", it.volume_ml},
+                 {"volume_change_rel", it.volume_change_rel},
                  {"labels", counts_json(it.labels)},
                  {"border_hits", it.border_hits},
                  {"newly_static", it.newly_static},
@@ -157,6 +159,7 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
     options.search.edge_refine_voxels = 0.0;
     options.search.step_edge_sigmas = 0.0;
     options.iteration.inflate_solitary = false;
+    options.iteration.convergence = ConvergenceMeasure::Mean;
   }
 
   data.organs.clear();
@@ -206,7 +209,8 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
   {
     nlohmann::json doc = {{"iterations", r.iterations},
                           {"converged", r.converged},
-                          {"convergence_mm", r.convergence_mm},
+                          {"convergence_measure", convergence_measure_name(r.convergence_measure)},
+                          {"convergence_threshold", r.convergence_threshold},
                           {"history", history_json(r)}};
     errno = 0;
     std::ofstream f(seg_dir / "history.json");

@@ -144,6 +144,7 @@ TEST_CASE("tsan deform: a cancel flag set from another thread stops the loop", "
   const test::SyntheticVolume f = smoothed("sphere");
   DeformOptions o = tsan_options(2);
   o.iteration.max_iterations = 100000;
+  o.iteration.convergence = ConvergenceMeasure::P99;
   o.iteration.convergence_mm = 1e-12;
   std::atomic<bool> cancel{false};
   std::atomic<int> reports{0};

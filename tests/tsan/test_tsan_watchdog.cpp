@@ -162,6 +162,7 @@ TEST_CASE("tsan watchdog: its stop flag cancels a parallel deformation at the ti
   o.features.percentile = true;
   o.sphere.side = 8;
   o.iteration.max_iterations = 100000;
+  o.iteration.convergence = ConvergenceMeasure::P99;
   o.iteration.convergence_mm = 1e-12;
   o.iteration.threads = 2;
   std::vector<SphereSeed> seeds;

@@ -126,6 +126,58 @@ TEST_CASE("deform: touching objects of equal intensity do not leak across the fa
   CHECK(static_cast<double>(leaked) < 0.03 * static_cast<double>(inside));
 }
 
+TEST_CASE("deform: each convergence measure stops at the first window of still iterations", "[segment][deform]") {
+  // Two organs (a ball each of touching_balls), so the volume measure is the larger of two organs' changes. The
+  // volumes are recomputed here from every iteration's meshes (rasterize.h's enclosed_volume_mm3), not taken from
+  // psmesh's records.
+  test::SyntheticVolume f = smoothed("touching_balls");
+  const Vec3 a = f.seeds_lps_mm.front();
+  const Vec3 b = a + Vec3{test::synthetic::touching_distance_mm, 0, 0};
+  const QuadSphere sphere = make_quad_sphere(16);
+  for (const ConvergenceMeasure measure : {ConvergenceMeasure::Volume, ConvergenceMeasure::Mean, ConvergenceMeasure::P99}) {
+    DYNAMIC_SECTION(convergence_measure_name(measure)) {
+      DeformOptions o = test_options();
+      o.iteration.convergence = measure;
+      std::vector<std::array<double, 2>> organ_volumes;  // per iteration, mm^3
+      const DeformResult r = deform(f.volume, {{0, a}, {1, b}}, 2, o, {},
+                                    [&](const IterationRecord&, const std::vector<DeformedMesh>& meshes) {
+                                      std::array<double, 2> v{0, 0};
+                                      for (const DeformedMesh& m : meshes)
+                                        v[static_cast<std::size_t>(m.organ)] +=
+                                            enclosed_volume_mm3({"", m.positions_lps_mm, sphere.triangles});
+                                      organ_volumes.push_back(v);
+                                    });
+      REQUIRE(r.converged);
+      CHECK(r.convergence_measure == measure);
+      const double voxel = f.volume.grid.min_spacing_mm();
+      CHECK(r.convergence_threshold == Approx(measure == ConvergenceMeasure::Volume ? 0.005
+                                              : measure == ConvergenceMeasure::Mean ? 0.02 * voxel
+                                                                                    : 0.05 * voxel));
+      REQUIRE(r.history.size() == organ_volumes.size());
+      const int w = o.iteration.convergence_window;
+      REQUIRE(r.iterations >= w);
+      // the records' volumes match the meshes'
+      for (std::size_t k = 0; k < r.history.size(); ++k) {
+        CHECK(r.history[k].volume_ml == Approx((organ_volumes[k][0] + organ_volumes[k][1]) / 1000.0).epsilon(1e-9));
+        if (k == 0) continue;
+        double change = 0.0;
+        for (std::size_t organ = 0; organ < 2; ++organ)
+          change = std::max(change, std::abs(organ_volumes[k][organ] - organ_volumes[k - 1][organ]) /
+                                        organ_volumes[k][organ]);
+        CHECK(r.history[k].volume_change_rel == Approx(change).margin(1e-12));
+      }
+      // still = the measure below the threshold; the last w iterations are still and no earlier window was
+      auto still = [&](std::size_t k) { return convergence_value(r.history[k], measure) < r.convergence_threshold; };
+      for (std::size_t k = r.history.size() - static_cast<std::size_t>(w); k < r.history.size(); ++k) CHECK(still(k));
+      for (std::size_t end = static_cast<std::size_t>(w) - 1; end + 1 < r.history.size(); ++end) {
+        bool all = true;
+        for (std::size_t k = end + 1 - static_cast<std::size_t>(w); k <= end; ++k) all = all && still(k);
+        CHECK_FALSE(all);
+      }
+    }
+  }
+}
+
 TEST_CASE("deform: results are bit-identical for any thread count", "[segment][deform]") {
   const test::SyntheticVolume f = smoothed("l_shape");
   DeformOptions o = test_options();

@@ -106,7 +106,8 @@ bool same(const LabelCounts& a, const LabelCounts& b) {
 bool same(const IterationRecord& a, const IterationRecord& b) {
   return a.iteration == b.iteration && same(a.search_length_mm, b.search_length_mm) &&
          same(a.mean_displacement_mm, b.mean_displacement_mm) && same(a.max_displacement_mm, b.max_displacement_mm) &&
-         same(a.p99_displacement_mm, b.p99_displacement_mm) && same(a.labels, b.labels) &&
+         same(a.p99_displacement_mm, b.p99_displacement_mm) && same(a.volume_ml, b.volume_ml) &&
+         same(a.volume_change_rel, b.volume_change_rel) && same(a.labels, b.labels) &&
          a.border_hits == b.border_hits && a.newly_static == b.newly_static && a.guard_reverted == b.guard_reverted &&
          a.guard_static == b.guard_static && a.guard_rounds == b.guard_rounds && same(a.wall_s, b.wall_s) &&
          same(a.mesh_steps_s, b.mesh_steps_s) && same(a.intermesh_s, b.intermesh_s) && same(a.guard_s, b.guard_s) &&
@@ -136,7 +137,8 @@ bool same_list(const std::vector<T>& a, const std::vector<T>& b) {
 bool same(const DeformResult& a, const DeformResult& b) {
   return same(a.sphere, b.sphere) && same_list(a.meshes, b.meshes) && same_list(a.feature_models, b.feature_models) &&
          same_list(a.history, b.history) && a.organ_contacts == b.organ_contacts && a.converged == b.converged &&
-         a.iterations == b.iterations && same(a.convergence_mm, b.convergence_mm) && same(a.wall_s, b.wall_s);
+         a.iterations == b.iterations && a.convergence_measure == b.convergence_measure &&
+         same(a.convergence_threshold, b.convergence_threshold) && same(a.wall_s, b.wall_s);
 }
 template <class T>
 bool same(const std::optional<T>& a, const std::optional<T>& b) {
@@ -254,6 +256,8 @@ PipelineData synthetic() {
   it.iteration = 3;
   it.search_length_mm = 2.5;
   it.p99_displacement_mm = 0.125;
+  it.volume_ml = 1234.5;
+  it.volume_change_rel = 0.004;
   it.border_hits = 5;
   std::memcpy(&it.mean_displacement_mm, &nan_bits, 8);
   it.labels = {1, 2, 3, 4, 5};
@@ -263,7 +267,8 @@ PipelineData synthetic() {
   r.organ_contacts = {{0, 5, 1, 7}, {0, 6, 1, 9}};
   r.converged = true;
   r.iterations = 2;
-  r.convergence_mm = 0.05;
+  r.convergence_measure = ConvergenceMeasure::Mean;
+  r.convergence_threshold = 0.05;
   r.wall_s = 1.5;
   d.inflation = {{0, {r.meshes[0].positions_lps_mm, r.meshes[1].positions_lps_mm}},
                  {7, {r.meshes[1].positions_lps_mm, r.meshes[0].positions_lps_mm}}};
