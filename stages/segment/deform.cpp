@@ -13,6 +13,7 @@
 #include "pipeline/parallel.h"
 #include "stages/segment/correspondence.h"
 #include "stages/segment/intersection_guard.h"
+#include "stages/segment/rasterize.h"
 
 namespace psm {
 namespace {
@@ -83,18 +84,6 @@ struct MeshRun {
   std::int64_t border_hits = 0;
   double search_s = 0.0, checks_s = 0.0, solve_s = 0.0;
 };
-
-//! Enclosed volume (mm^3) of a closed mesh: divergence theorem, sum of signed tetrahedra from the origin.
-double enclosed_volume(const std::vector<Vec3>& positions, const std::vector<std::array<std::int32_t, 3>>& triangles) {
-  double v = 0.0;
-  for (const auto& t : triangles) {
-    const Vec3& a = positions[static_cast<std::size_t>(t[0])];
-    const Vec3& b = positions[static_cast<std::size_t>(t[1])];
-    const Vec3& c = positions[static_cast<std::size_t>(t[2])];
-    v += dot(a, cross(b, c));
-  }
-  return v / 6.0;
-}
 
 void validate_options(const DeformOptions& o) {
   const auto& it = o.iteration;
@@ -418,7 +407,7 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
   }
   auto organ_volumes = [&] {
     std::vector<double> v(static_cast<std::size_t>(organ_count), 0.0);
-    for (const MeshRun& r : runs) v[static_cast<std::size_t>(r.organ)] += enclosed_volume(r.positions, sphere.triangles);
+    for (const MeshRun& r : runs) v[static_cast<std::size_t>(r.organ)] += enclosed_volume_mm3(r.positions, sphere.triangles);
     return v;
   };
   std::vector<double> volumes = organ_volumes();

@@ -202,13 +202,14 @@ bool point_inside(const SurfaceMesh& mesh, const Vec3& lps) {
   return (count & 1) != 0;
 }
 
-double enclosed_volume_mm3(const SurfaceMesh& mesh) {
-  if (mesh.vertices_lps_mm.empty()) return 0.0;
-  const Vec3 o = mesh.vertices_lps_mm.front();  // reference point: better conditioned than the LPS origin
+double enclosed_volume_mm3(const SurfaceMesh& mesh) { return enclosed_volume_mm3(mesh.vertices_lps_mm, mesh.triangles); }
+
+double enclosed_volume_mm3(const std::vector<Vec3>& positions, const std::vector<std::array<std::int32_t, 3>>& triangles) {
+  if (positions.empty()) return 0.0;
+  const Vec3 o = positions.front();  // reference point: better conditioned than the LPS origin
   double v = 0.0;
-  for (const Tri& t : mesh.triangles) {
-    const Vec3 a = mesh.vertices_lps_mm[t[0]] - o, b = mesh.vertices_lps_mm[t[1]] - o,
-               c = mesh.vertices_lps_mm[t[2]] - o;
+  for (const Tri& t : triangles) {
+    const Vec3 a = positions[t[0]] - o, b = positions[t[1]] - o, c = positions[t[2]] - o;
     v += dot(a, cross(b, c));
   }
   return v / 6.0;

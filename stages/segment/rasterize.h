@@ -43,5 +43,7 @@ bool point_inside(const SurfaceMesh& mesh, const Vec3& lps);
 //! Signed enclosed volume (mm^3) by the divergence theorem, sum over triangles of dot(a, cross(b, c)) / 6; positive for
 //! a closed mesh with outward (counter-clockwise) triangles.
 double enclosed_volume_mm3(const SurfaceMesh& mesh);
+//! The same for positions and triangles held apart (no copy into a SurfaceMesh); indices are not checked.
+double enclosed_volume_mm3(const std::vector<Vec3>& positions, const std::vector<std::array<std::int32_t, 3>>& triangles);
 
 }  // namespace psm
