@@ -155,8 +155,24 @@ void check_nifti_geometry(const std::filesystem::path& file, const std::filesyst
   if (got < static_cast<int>(sizeof head)) return;  // too short: ITK's reader and check_nifti_length report it
   std::int32_t size = 0;
   std::memcpy(&size, head, 4);
-  const bool swapped = size != 348;
-  if (swapped && static_cast<std::int32_t>(__builtin_bswap32(static_cast<std::uint32_t>(size))) != 348) return;
+  const auto size_swapped = static_cast<std::int32_t>(__builtin_bswap32(static_cast<std::uint32_t>(size)));
+  bool swapped = false;
+  if (size == 348) {
+    swapped = false;
+  } else if (size_swapped == 348) {
+    swapped = true;
+  } else if (size == 540 || size_swapped == 540) {
+    return;  // NIfTI-2: another layout, left to ITK's own checks
+  } else {
+    // A damaged sizeof_hdr: niftilib still reads the header, taking the byte order from dim[0] (1..7), so do the same
+    // (a fuzzed file with sizeof_hdr "\VVV" and a NaN in its srow aborted the process in vnl's SVD).
+    std::uint16_t d0 = 0;
+    std::memcpy(&d0, head + 40, 2);
+    const std::uint16_t d0_swapped = __builtin_bswap16(d0);
+    if (d0 >= 1 && d0 <= 7) swapped = false;
+    else if (d0_swapped >= 1 && d0_swapped <= 7) swapped = true;
+    else return;
+  }
   auto f32 = [&](int off) {
     std::uint32_t bits;
     std::memcpy(&bits, head + off, 4);

@@ -161,6 +161,8 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
     const std::map<std::string, Expected> expected{
         // ITK's NIfTI reader abort()ed the process in vnl_svd on the NaN sform
         {"vnl_abort_nan_srow.nii", {psm::ExitCode::InvalidExam, "non-finite or implausible NIfTI srow[0]"}},
+        // the same abort through a header whose sizeof_hdr is damaged (niftilib reads it anyway), a NaN in the srow
+        {"vnl_abort_bad_sizeof_hdr.bin", {psm::ExitCode::InvalidExam, "non-finite or implausible NIfTI srow[9]"}},
     };
     const auto n = replay("exam_nifti", expected, [&](const std::string& bytes, const fs::path& dir) {
       read(psm::fuzz::nifti_input(dir, bytes));
