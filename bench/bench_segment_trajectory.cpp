@@ -66,7 +66,7 @@ int main(int argc, char** argv) {
   std::ofstream csv;
   if (!csv_out.empty()) {
     csv.open(csv_out);
-    csv << "case,iteration,dice,assd_mm,rvd_percent,mean_displacement_mm,p99_displacement_mm\n";
+    csv << "case,iteration,dice,assd_mm,rvd_percent,mean_displacement_mm,p99_displacement_mm,volume_change_rel\n";
   }
   for (const fs::path& c : cases) {
     const fs::path out = work / c.filename();
@@ -85,6 +85,8 @@ int main(int argc, char** argv) {
     nlohmann::json history;
     std::ifstream(out / "segment" / "history.json") >> history;
     const auto& records = history.at("history");
+    // The segment stage's default seam gap, 3 work voxels; the work voxel is the exam's smallest spacing unless a
+    // --set changes preprocess.resample.target_spacing_mm.
     const double seam_gap_mm = 3.0 * reference.grid.min_spacing_mm();
     std::vector<fs::path> iterations;
     for (const auto& e : fs::directory_iterator(out / "segment" / "iterations")) iterations.push_back(e.path());
@@ -92,7 +94,7 @@ int main(int argc, char** argv) {
     std::cout << c.filename().string() << " (" << iterations.size() << " iterations, converged "
               << history.at("converged") << ")\n"
               << std::setw(6) << "iter" << std::setw(8) << "dice" << std::setw(9) << "ASSD mm" << std::setw(9)
-              << "RVD %" << std::setw(11) << "mean d mm" << std::setw(10) << "p99 d mm\n";
+              << "RVD %" << std::setw(11) << "mean d mm" << std::setw(10) << "p99 d mm" << std::setw(9) << "dV/V %\n";
     for (std::size_t k = 0; k < iterations.size(); ++k) {
       if (k % static_cast<std::size_t>(every) != 0 && k + 1 != iterations.size()) continue;
       std::vector<SurfaceMesh> meshes;
@@ -101,19 +103,21 @@ int main(int argc, char** argv) {
       const int iteration = std::stoi(iterations[k].filename().string());
       const Mask mask = organ_mask(meshes, reference.grid, {.seam_gap_mm = seam_gap_mm}).mask;
       const SegmentationMetrics m = compare_masks(mask, reference);
-      double mean_d = 0, p99_d = 0;
+      double mean_d = 0, p99_d = 0, dv = 0;
       for (const auto& r : records)
         if (r.at("iteration").get<int>() == iteration) {
           mean_d = r.at("mean_displacement_mm").get<double>();
           p99_d = r.at("p99_displacement_mm").get<double>();
+          dv = r.at("volume_change_rel").get<double>();
         }
       std::cout << std::setw(6) << iteration << std::fixed << std::setprecision(3) << std::setw(8) << m.dice
                 << std::setprecision(2) << std::setw(9) << m.assd_mm << std::setprecision(1) << std::setw(9)
-                << m.rvd_percent << std::setprecision(3) << std::setw(11) << mean_d << std::setw(10) << p99_d << "\n"
+                << m.rvd_percent << std::setprecision(3) << std::setw(11) << mean_d << std::setw(10) << p99_d
+                << std::setw(9) << 100.0 * dv << "\n"
                 << std::defaultfloat;
       if (csv)
         csv << c.filename().string() << "," << iteration << "," << m.dice << "," << m.assd_mm << "," << m.rvd_percent
-            << "," << mean_d << "," << p99_d << "\n";
+            << "," << mean_d << "," << p99_d << "," << dv << "\n";
     }
   }
   fs::remove_all(work);
