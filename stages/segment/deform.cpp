@@ -471,9 +471,9 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     }
     const auto t2 = Clock::now();
 
-    // 8. the guard: no triangle pair may intersect after the iteration. With guard_static_after, a first pass
-    // between meshes only counts the iterations in a row each vertex was set back; at guard_static_after it becomes
-    // a static contact vertex (at its clean position).
+    // 8. the guard: no triangle pair may intersect after the iteration. With guard_static_after, the guard's
+    // contact reverts (a pair with another mesh's triangle) count the iterations in a row each vertex was set back
+    // for a contact; at guard_static_after it becomes a static contact vertex (at its clean position).
     {
       std::vector<GuardMesh> before(runs.size());
       std::vector<std::vector<Vec3>> after(runs.size());
@@ -481,15 +481,15 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
         before[m] = {sphere.triangles, runs[m].positions};
         after[m] = std::move(runs[m].next);
       }
-      if (runs.size() > 1 && options.iteration.guard_static_after > 0) {
-        GuardOptions between_only = guard_options;
-        between_only.self = false;
-        const GuardResult contact = revert_until_clean(before, after, between_only, &guard_workspace);
+      const GuardResult gr = revert_until_clean(before, after, guard_options, &guard_workspace);
+      rec.guard_reverted += gr.total_reverted;
+      rec.guard_rounds = gr.rounds;
+      if (runs.size() > 1 && options.iteration.guard_static_after > 0)
         for (std::size_t m = 0; m < runs.size(); ++m) {
           std::vector<std::int32_t>& strikes = runs[m].guard_strikes;
           std::vector<std::int32_t> previous(strikes.size(), 0);
-          previous.swap(strikes);  // strikes = 0 except for the vertices set back now
-          for (const std::int32_t v : contact.reverted[m]) {
+          previous.swap(strikes);  // strikes = 0 except for the vertices set back for a contact now
+          for (const std::int32_t v : gr.reverted_between[m]) {
             const auto i = static_cast<std::size_t>(v);
             strikes[i] = previous[i] + 1;
             if (runs[m].is_static[i] || strikes[i] < options.iteration.guard_static_after) continue;
@@ -499,11 +499,6 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
             ++rec.guard_static;
           }
         }
-        rec.guard_reverted += contact.total_reverted;
-      }
-      const GuardResult gr = revert_until_clean(before, after, guard_options, &guard_workspace);
-      rec.guard_reverted += gr.total_reverted;
-      rec.guard_rounds = gr.rounds;
       for (std::size_t m = 0; m < runs.size(); ++m) runs[m].next = std::move(after[m]);
     }
     const auto t3 = Clock::now();

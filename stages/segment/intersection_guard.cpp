@@ -3,8 +3,10 @@
 // carries a 3-bit mask of the axes along which the box starts in that cell, and a pair is tested in a cell only when
 // the masks together cover all three axes, i.e. in the cell holding the low corner of the boxes' intersection: each
 // overlapping pair exactly once. Buckets are the linear cell index modulo a power of two (collisions are told apart by
-// the packed cell key). Every worker builds the grid for its own interleaved slabs of buckets and tests their pairs;
-// the pairs of all work items are sorted at the end, so the output does not depend on the thread count.
+// the packed cell key). The grid is built in passes over fixed blocks of triangles (boxes; cell ranges; entries, as
+// one record list per grid part of interleaved slabs of buckets), then every worker sorts its part's records by bucket
+// and tests their pairs; the pairs of all work items are sorted at the end, so the output does not depend on the
+// thread count.
 #include "stages/segment/intersection_guard.h"
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
@@ -29,7 +31,7 @@ using Tri3 = std::array<std::int32_t, 3>;
 
 constexpr double kMaxCellsPerAxis = 1 << 20;                   // keeps the packed 3 x 21-bit cell key exact
 constexpr double kMaxCellsPerTriangle = 512;                   // larger boxes are tested against every box instead
-constexpr std::size_t kVerticesPerItem = 4096, kChunk = 1024;  // kChunk: buckets per slab of a grid part
+constexpr std::size_t kVerticesPerItem = 4096, kTrisPerItem = 4096, kChunk = 1024;  // kChunk: buckets per slab
 constexpr int kMaxFan = 32;  // larger stars are not certified (their pairs get exact tests one by one)
 constexpr std::uint8_t kDegenerate = 1, kOversized = 2, kActive = 4;  // Tri::flags
 constexpr std::uint8_t kStarWanted = 2;  // in Scratch::certified, besides 0 = not certified and 1 = certified
@@ -145,11 +147,18 @@ struct Tri {
   std::uint8_t flags = 0;
 };
 
+//! One grid entry as enumerated (a triangle's cell in a part's share of the buckets): its packed cell key, the
+//! triangle and the bucket within the share. Each part sorts its records by bucket and then fills its arrays in that
+//! order: far fewer cache misses than scattering every field of an entry to its sorted place.
+struct Record {
+  std::uint64_t key;
+  std::uint32_t tri, bucket;
+};
+
 //! One worker's share of the buckets: its grid entries (one per cell of a triangle) grouped by bucket, by tri within
 //! a bucket, as arrays so that the loop over partners vectorises. Kept in the scratch between calls.
 struct GridPart {
   std::vector<std::uint32_t> begin, cursor;   //!< per bucket of the share (+1): offsets into the entries
-  std::vector<std::uint8_t> wanted;           //!< per bucket of the share: holds an active triangle's cell
   std::vector<float> lx, ly, lz, hx, hy, hz;  //!< the triangle's box
   std::vector<std::int32_t> key0, key1;       //!< the packed cell key, low and high halves
   std::vector<std::int32_t> v0, v1, v2, mesh;
@@ -157,6 +166,7 @@ struct GridPart {
   std::vector<std::int32_t> bits;
   std::vector<std::int32_t> need;  //!< per partner of the current entry: exact test needed
   std::vector<std::uint32_t> tri;  //!< index into Scratch::tris
+  std::vector<const Record*> order;  //!< building: the share's records in bucket order
   void resize(std::size_t n) {
     for (auto* a : {&lx, &ly, &lz, &hx, &hy, &hz}) a->resize(n);
     for (auto* a : {&key0, &key1, &v0, &v1, &v2, &mesh, &bits, &need}) a->resize(n);
@@ -168,10 +178,17 @@ struct Search;
 
 struct WorkItem {
   void (Search::*run)(WorkItem&) const;
-  std::size_t begin, end;  //!< vertex range of `mesh` (stars), part `begin` of `end` (buckets), a tri (oversized)
+  //! vertex range of `mesh` (stars), triangle range of `mesh` (boxes, cells, enumerate), part `begin` of `end`
+  //! (buckets), a tri (oversized)
+  std::size_t begin, end;
   std::int32_t mesh = 0;
+  std::size_t block = 0;  //!< enumerate: the item's index among the triangle items (its record lists)
   std::vector<TrianglePair> pairs = {};
   std::int64_t candidates = 0;
+  // boxes / cells items (a range of Scratch::tris): their share of the reductions of set_cell / set_buckets
+  double edge_sum = 0.0;
+  Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
+  std::size_t potential = 0;
 };
 
 //! A float below (down) or above (up) x by about 1e-6 |x|, more than the float rounding error (6e-8 |x|); beyond the
@@ -187,10 +204,19 @@ std::uint64_t pack(std::uint64_t x, std::uint64_t y, std::uint64_t z) { return x
 struct GuardWorkspace::Scratch {
   std::vector<Tri> tris;                                  //!< all meshes, ordered by (mesh, index)
   std::vector<std::int32_t> oversized;                    //!< ascending tri ids
-  std::vector<GridPart> parts;                            //!< one per Buckets item
+  std::vector<GridPart> parts;                            //!< one per buckets item
   std::vector<std::vector<std::int32_t>> fan_first, fan;  //!< per mesh: vertex -> incident triangles (rows)
   std::vector<std::vector<std::uint8_t>> certified;       //!< per mesh, per vertex: star certificate
   std::vector<std::int32_t> cursor;
+  //! Per slab of kChunk buckets: the part owning it (slab % parts) and its index within that part (slab / parts),
+  //! looked up rather than divided for every grid entry (the divisions showed in profiles).
+  std::vector<std::uint32_t> slab_owner, slab_local;
+  //! With some triangles inactive: per bucket, 1 = it holds a cell of an active triangle (only those buckets can hold
+  //! a wanted pair, so only their entries are made).
+  std::vector<std::uint8_t> wanted_bucket;
+  std::vector<std::size_t> mesh_first;       //!< per mesh (+1): its first entry in tris
+  std::vector<std::vector<Record>> records;  //!< per (triangle item, part): enumerated entries, item-major
+  std::size_t parts_count = 1;               //!< grid parts of the current detect
   std::vector<WorkItem> items;
   Vec3 origin{0, 0, 0};
   double cell = 1.0, inv_cell = 1.0;
@@ -203,8 +229,9 @@ struct GuardWorkspace::Scratch {
   std::uint64_t bucket_of(std::int64_t x, std::int64_t y, std::int64_t z) const {
     return static_cast<std::uint64_t>(x + nx * (y + ny * z)) & (buckets - 1);
   }
+  //! floor, clamped to the grid (truncating the clamped, non-negative value is the floor, without a libm call)
   std::int32_t coord(double x, int a) const {
-    return static_cast<std::int32_t>(std::clamp(std::floor((x - origin[a]) * inv_cell), 0.0, kMaxCellsPerAxis - 1));
+    return static_cast<std::int32_t>(std::clamp((x - origin[a]) * inv_cell, 0.0, kMaxCellsPerAxis - 1));
   }
 };
 
@@ -266,38 +293,16 @@ void build_fans(Scratch& s, const std::vector<GuardMesh>& meshes) {
   }
 }
 
-//! Triangles (boxes, degeneracy), cell size and origin, cell ranges, oversized triangles and the bucket count.
-void prepare_grid(Scratch& s, const std::vector<GuardMesh>& meshes, double cell_size_mm,
-                  const std::vector<std::vector<std::uint8_t>>* active) {
-  std::size_t total = 0;
-  for (const GuardMesh& M : meshes) total += M.triangles.size();
-  s.tris.clear();
-  s.tris.reserve(total);
-  s.oversized.clear();
-  s.all_active = active == nullptr;
+//! The grid parameters from the boxes pass's reductions (in item order, so independent of the thread count): cell
+//! size and origin, then (after the cells pass) the oversized triangles, the bucket count and, with some triangles
+//! inactive, the wanted buckets.
+void set_cell(Scratch& s, double cell_size_mm, std::size_t first_item) {
   double edge_sum = 0.0;
   Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};  // of the finite boxes
-  for (std::size_t m = 0; m < meshes.size(); ++m) {
-    const auto& X = meshes[m].positions_lps_mm;
-    for (std::size_t i = 0; i < meshes[m].triangles.size(); ++i) {
-      Tri& t = s.tris.emplace_back();
-      t.v = meshes[m].triangles[i];
-      t.mesh = static_cast<std::int32_t>(m);
-      t.index = static_cast<std::int32_t>(i);
-      const Vec3 &p0 = X[t.v[0]], &p1 = X[t.v[1]], &p2 = X[t.v[2]];
-      t.flags = (active == nullptr || (*active)[m][i] != 0) ? kActive : 0;
-      if (CGAL::collinear(P3(p0), P3(p1), P3(p2))) t.flags |= kDegenerate;
-      for (int a = 0; a < 3; ++a) {
-        t.lo[a] = round_float(std::min({p0[a], p1[a], p2[a]}), false);
-        t.hi[a] = round_float(std::max({p0[a], p1[a], p2[a]}), true);
-        if (!std::isfinite(t.lo[a]) || !std::isfinite(t.hi[a])) t.flags |= kOversized;  // beyond the float range
-      }
-      edge_sum += norm(p1 - p0);
-      for (int a = 0; a < 3 && !(t.flags & (kDegenerate | kOversized)); ++a) {
-        lo[a] = std::min<double>(lo[a], t.lo[a]);
-        hi[a] = std::max<double>(hi[a], t.hi[a]);
-      }
-    }
+  for (std::size_t k = first_item; k < s.items.size(); ++k) {
+    const WorkItem& item = s.items[k];
+    edge_sum += item.edge_sum;
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], item.lo[a]), hi[a] = std::max(hi[a], item.hi[a]);
   }
   if (!(lo[0] <= hi[0])) lo = hi = {0, 0, 0};  // nothing to grid
   const double n_tris = static_cast<double>(std::max<std::size_t>(1, s.tris.size()));
@@ -306,69 +311,34 @@ void prepare_grid(Scratch& s, const std::vector<GuardMesh>& meshes, double cell_
   for (int a = 0; a < 3; ++a) s.cell = std::max(s.cell, (hi[a] - lo[a]) / (kMaxCellsPerAxis - 1));
   s.inv_cell = 1.0 / s.cell;
   s.origin = lo;
-  std::size_t potential = 0;
-  for (std::size_t i = 0; i < s.tris.size(); ++i) {
-    Tri& t = s.tris[i];
-    if (t.flags & kDegenerate) continue;
-    double n = 1;
-    for (int a = 0; a < 3 && !(t.flags & kOversized); ++a) {
-      t.clo[a] = s.coord(t.lo[a], a);
-      t.chi[a] = s.coord(t.hi[a], a);
-      n *= t.chi[a] - t.clo[a] + 1;
-    }
-    if (n > kMaxCellsPerTriangle) t.flags |= kOversized;
-    if (t.flags & kOversized)
-      s.oversized.push_back(static_cast<std::int32_t>(i));
-    else
-      potential += static_cast<std::size_t>(n);
-  }
-  // About 30 entries share a cell at the automatic cell size: a quarter bucket per entry keeps collisions rare.
-  s.buckets = std::max(kChunk, std::bit_ceil(std::max<std::size_t>(potential / 4, 1)));
   s.nx = s.coord(hi[0], 0) + 1;
   s.ny = s.coord(hi[1], 1) + 1;
 }
 
-//! Counting sort of the entries of part `part` of `parts` into `g`: bucket b belongs to part (b / kChunk) % parts
-//! (interleaved slabs balance the parts). With some triangles inactive, only buckets holding an active triangle's
-//! cell are kept, which is all the pairs need.
-void build_grid_part(const Scratch& s, GridPart& g, std::size_t part, std::size_t parts, bool self) {
-  const std::size_t nb = (s.buckets / kChunk + parts - 1) / parts * kChunk;
-  auto for_each_entry = [&](bool active_only, const auto& fn) {  // fn(tri, local bucket, key, mask)
-    for (std::size_t i = 0; i < s.tris.size(); ++i) {
-      const Tri& t = s.tris[i];
-      if ((t.flags & (kDegenerate | kOversized)) || (active_only && !(t.flags & kActive))) continue;
-      for (std::int32_t z = t.clo[2]; z <= t.chi[2]; ++z)
-        for (std::int32_t y = t.clo[1]; y <= t.chi[1]; ++y)
-          for (std::int32_t x = t.clo[0]; x <= t.chi[0]; ++x) {
-            const std::uint64_t b = s.bucket_of(x, y, z), chunk = b / kChunk;
-            if (chunk % parts == part)
-              fn(i, (chunk / parts) * kChunk + b % kChunk, pack(x, y, z),
-                 (x == t.clo[0]) | (y == t.clo[1]) << 1 | (z == t.clo[2]) << 2);
-          }
-    }
-  };
-  if (!s.all_active) {
-    g.wanted.assign(nb, 0);
-    for_each_entry(true, [&](std::size_t, std::size_t b, std::uint64_t, std::int32_t) { g.wanted[b] = 1; });
+void set_buckets(Scratch& s, std::size_t first_item, int threads) {
+  std::size_t potential = 0;
+  for (std::size_t k = first_item; k < s.items.size(); ++k) potential += s.items[k].potential;
+  s.oversized.clear();
+  for (std::size_t i = 0; i < s.tris.size(); ++i)
+    if ((s.tris[i].flags & (kOversized | kDegenerate)) == kOversized)
+      s.oversized.push_back(static_cast<std::int32_t>(i));
+  // About 30 entries share a cell at the automatic cell size: a quarter bucket per entry keeps collisions rare.
+  s.buckets = std::max(kChunk, std::bit_ceil(std::max<std::size_t>(potential / 4, 1)));
+  s.parts_count = static_cast<std::size_t>(resolve_threads(threads, static_cast<std::int64_t>(s.buckets / kChunk)));
+  s.slab_owner.resize(s.buckets / kChunk);
+  s.slab_local.resize(s.buckets / kChunk);
+  for (std::size_t slab = 0; slab < s.slab_owner.size(); ++slab) {
+    s.slab_owner[slab] = static_cast<std::uint32_t>(slab % s.parts_count);
+    s.slab_local[slab] = static_cast<std::uint32_t>(slab / s.parts_count);
   }
-  auto keep = [&](std::size_t b) { return s.all_active || g.wanted[b] != 0; };
-  g.begin.assign(nb + 1, 0);
-  for_each_entry(false, [&](std::size_t, std::size_t b, std::uint64_t, std::int32_t) { g.begin[b + 1] += keep(b); });
-  for (std::size_t b = 0; b < nb; ++b) g.begin[b + 1] += g.begin[b];
-  g.resize(g.begin[nb]);
-  g.cursor.assign(g.begin.begin(), g.begin.end() - 1);
-  for_each_entry(false, [&](std::size_t i, std::size_t b, std::uint64_t key, std::int32_t mask) {
-    if (!keep(b)) return;
-    const Tri& t = s.tris[i];
-    const std::uint8_t* cert = self ? s.certified[static_cast<std::size_t>(t.mesh)].data() : nullptr;
-    const bool certified = cert && cert[t.v[0]] == 1 && cert[t.v[1]] == 1 && cert[t.v[2]] == 1;
-    const std::int32_t bits = mask | ((t.flags & kActive) ? kActiveBit : 0) | (certified ? 0 : kUncertifiedBit);
-    const std::uint32_t e = g.cursor[b]++;
-    g.lx[e] = t.lo[0], g.ly[e] = t.lo[1], g.lz[e] = t.lo[2], g.hx[e] = t.hi[0], g.hy[e] = t.hi[1], g.hz[e] = t.hi[2];
-    g.key0[e] = static_cast<std::int32_t>(key & 0xffffffffu), g.key1[e] = static_cast<std::int32_t>(key >> 32);
-    g.v0[e] = t.v[0], g.v1[e] = t.v[1], g.v2[e] = t.v[2], g.mesh[e] = t.mesh, g.bits[e] = bits;
-    g.tri[e] = static_cast<std::uint32_t>(i);
-  });
+  if (!s.all_active) {
+    s.wanted_bucket.assign(s.buckets, 0);
+    for (const Tri& t : s.tris)
+      if ((t.flags & kActive) && !(t.flags & (kDegenerate | kOversized)))
+        for (std::int32_t z = t.clo[2]; z <= t.chi[2]; ++z)
+          for (std::int32_t y = t.clo[1]; y <= t.chi[1]; ++y)
+            for (std::int32_t x = t.clo[0]; x <= t.chi[0]; ++x) s.wanted_bucket[s.bucket_of(x, y, z)] = 1;
+  }
 }
 
 // ------------------------------------------------------------------ the search
@@ -412,10 +382,98 @@ struct Search {
       test(std::min(j, o), std::max(j, o), item);
     }
   }
+  //! Boxes pass over triangles [begin, end) of `mesh`: vertices, flags, boxes; the item's edge sum and bounds.
+  void boxes(WorkItem& item) const {
+    const std::size_t m = static_cast<std::size_t>(item.mesh);
+    const auto& X = meshes[m].positions_lps_mm;
+    for (std::size_t i = item.begin; i < item.end; ++i) {
+      Tri& t = s.tris[s.mesh_first[m] + i];
+      t.v = meshes[m].triangles[i];
+      t.mesh = item.mesh;
+      t.index = static_cast<std::int32_t>(i);
+      const Vec3 &p0 = X[t.v[0]], &p1 = X[t.v[1]], &p2 = X[t.v[2]];
+      t.flags = (active == nullptr || (*active)[m][i] != 0) ? kActive : 0;
+      if (CGAL::collinear(P3(p0), P3(p1), P3(p2))) t.flags |= kDegenerate;
+      for (int a = 0; a < 3; ++a) {
+        t.lo[a] = round_float(std::min({p0[a], p1[a], p2[a]}), false);
+        t.hi[a] = round_float(std::max({p0[a], p1[a], p2[a]}), true);
+        if (!std::isfinite(t.lo[a]) || !std::isfinite(t.hi[a])) t.flags |= kOversized;  // beyond the float range
+      }
+      item.edge_sum += norm(p1 - p0);
+      for (int a = 0; a < 3 && !(t.flags & (kDegenerate | kOversized)); ++a) {
+        item.lo[a] = std::min<double>(item.lo[a], t.lo[a]);
+        item.hi[a] = std::max<double>(item.hi[a], t.hi[a]);
+      }
+    }
+  }
+  //! Cells pass: cell ranges, too many cells = oversized; the item's entry count.
+  void cells(WorkItem& item) const {
+    const std::size_t base = s.mesh_first[static_cast<std::size_t>(item.mesh)];
+    for (std::size_t i = base + item.begin; i < base + item.end; ++i) {
+      Tri& t = s.tris[i];
+      if (t.flags & kDegenerate) continue;
+      double n = 1;
+      for (int a = 0; a < 3 && !(t.flags & kOversized); ++a) {
+        t.clo[a] = s.coord(t.lo[a], a);
+        t.chi[a] = s.coord(t.hi[a], a);
+        n *= t.chi[a] - t.clo[a] + 1;
+      }
+      if (n > kMaxCellsPerTriangle) t.flags |= kOversized;
+      if (!(t.flags & kOversized)) item.potential += static_cast<std::size_t>(n);
+    }
+  }
+  //! Enumeration pass: the grid entries of triangles [begin, end) of `mesh`, into one record list per part (with some
+  //! triangles inactive, only those of buckets holding an active triangle's cell: all the pairs need).
+  void enumerate(WorkItem& item) const {
+    const std::size_t base = s.mesh_first[static_cast<std::size_t>(item.mesh)], parts = s.parts_count;
+    const std::uint8_t* wanted = s.all_active ? nullptr : s.wanted_bucket.data();
+    std::vector<Record>* out = s.records.data() + item.block * parts;
+    for (std::size_t p = 0; p < parts; ++p) out[p].clear();
+    for (std::size_t i = base + item.begin; i < base + item.end; ++i) {
+      const Tri& t = s.tris[i];
+      if (t.flags & (kDegenerate | kOversized)) continue;
+      for (std::int32_t z = t.clo[2]; z <= t.chi[2]; ++z)
+        for (std::int32_t y = t.clo[1]; y <= t.chi[1]; ++y)
+          for (std::int32_t x = t.clo[0]; x <= t.chi[0]; ++x) {
+            const std::uint64_t b = s.bucket_of(x, y, z), slab = b / kChunk;
+            if (!wanted || wanted[b])
+              out[s.slab_owner[slab]].push_back({pack(x, y, z), static_cast<std::uint32_t>(i),
+                                                 static_cast<std::uint32_t>(s.slab_local[slab] * kChunk + b % kChunk)});
+          }
+    }
+  }
+  //! Part `begin` of the grid: its records counting-sorted by bucket (stable: triangle order within a bucket), the
+  //! entry arrays filled in that order, then the pairs of every bucket.
   void buckets(WorkItem& item) const {
-    GridPart& g = s.parts[item.begin];
-    build_grid_part(s, g, item.begin, item.end, self);
-    for (std::size_t b = 0; b + 1 < g.begin.size(); ++b)
+    const std::size_t part = item.begin, parts = s.parts_count, blocks = s.records.size() / parts;
+    GridPart& g = s.parts[part];
+    const std::size_t nb = (s.buckets / kChunk + parts - 1) / parts * kChunk;
+    g.begin.assign(nb + 1, 0);
+    std::size_t n = 0;
+    for (std::size_t k = 0; k < blocks; ++k)
+      for (const Record& r : s.records[k * parts + part]) ++g.begin[r.bucket + 1], ++n;
+    for (std::size_t b = 0; b < nb; ++b) g.begin[b + 1] += g.begin[b];
+    g.resize(n);
+    g.order.resize(n);
+    g.cursor.assign(g.begin.begin(), g.begin.end() - 1);
+    for (std::size_t k = 0; k < blocks; ++k)
+      for (const Record& r : s.records[k * parts + part]) g.order[g.cursor[r.bucket]++] = &r;
+    constexpr std::uint64_t kMask21 = (1u << 21) - 1;
+    for (std::size_t e = 0; e < n; ++e) {
+      const Record& r = *g.order[e];
+      const Tri& t = s.tris[r.tri];
+      const std::uint8_t* cert = self ? s.certified[static_cast<std::size_t>(t.mesh)].data() : nullptr;
+      const bool certified = cert && cert[t.v[0]] == 1 && cert[t.v[1]] == 1 && cert[t.v[2]] == 1;
+      const auto x = static_cast<std::int32_t>(r.key >> 42), y = static_cast<std::int32_t>((r.key >> 21) & kMask21),
+                 z = static_cast<std::int32_t>(r.key & kMask21);
+      const std::int32_t mask = (x == t.clo[0]) | (y == t.clo[1]) << 1 | (z == t.clo[2]) << 2;
+      g.bits[e] = mask | ((t.flags & kActive) ? kActiveBit : 0) | (certified ? 0 : kUncertifiedBit);
+      g.key0[e] = static_cast<std::int32_t>(r.key & 0xffffffffu), g.key1[e] = static_cast<std::int32_t>(r.key >> 32);
+      g.lx[e] = t.lo[0], g.ly[e] = t.lo[1], g.lz[e] = t.lo[2], g.hx[e] = t.hi[0], g.hy[e] = t.hi[1], g.hz[e] = t.hi[2];
+      g.v0[e] = t.v[0], g.v1[e] = t.v[1], g.v2[e] = t.v[2], g.mesh[e] = t.mesh;
+      g.tri[e] = r.tri;
+    }
+    for (std::size_t b = 0; b < nb; ++b)
       if (g.begin[b + 1] - g.begin[b] >= 2) pairs_in_bucket(g, g.begin[b], g.begin[b + 1], item);
   }
   //! All pairs of the entries [e0, e1) of one bucket. The partner loop is branch-free: same cell, this cell holds the
@@ -490,19 +548,39 @@ IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes,
   for (const auto& c : s.certified) result.certified_vertices += std::count(c.begin(), c.end(), 1);
   // Phase 2: one share of the buckets per worker, which builds its part of the grid and tests its pairs (each pair
   // in its low cell's bucket, so the pairs do not depend on the split), and the oversized triangles.
-  prepare_grid(s, meshes, o.cell_size_mm, active);
+  // Phase 2: the grid, in passes over blocks of triangles (boxes; cells; entries, one record list per part), then
+  // one share of the buckets per worker, which sorts its part of the grid and tests its pairs (each pair in its low
+  // cell's bucket, so the pairs do not depend on the split), and the oversized triangles.
+  std::size_t total = 0;
+  s.mesh_first.assign(1, 0);
+  for (const GuardMesh& M : meshes) s.mesh_first.push_back(total += M.triangles.size());
+  s.tris.resize(total);
+  s.all_active = active == nullptr;
+  const std::size_t first = s.items.size();
+  for (std::size_t m = 0; m < meshes.size(); ++m)
+    for (std::size_t t = 0, n = meshes[m].triangles.size(); t < n; t += kTrisPerItem)
+      s.items.push_back({&Search::boxes, t, std::min(n, t + kTrisPerItem), static_cast<std::int32_t>(m),
+                         s.items.size() - first});
+  const std::size_t blocks = s.items.size() - first;
+  run_items(s, first, o.threads, search);
+  set_cell(s, o.cell_size_mm, first);
+  for (std::size_t k = first; k < s.items.size(); ++k) s.items[k].run = &Search::cells;
+  run_items(s, first, o.threads, search);
+  set_buckets(s, first, o.threads);
   result.cell_size_mm = s.cell;
   if (o.self)
     for (const Tri& t : s.tris)
       if ((t.flags & kDegenerate) && (t.flags & kActive)) result.pairs.push_back({t.mesh, t.index, t.mesh, t.index});
   if (o.self || o.between) {
-    const std::size_t first = s.items.size();
-    const auto parts =
-        static_cast<std::size_t>(resolve_threads(o.threads, static_cast<std::int64_t>(s.buckets / kChunk)));
+    const std::size_t parts = s.parts_count;
     if (s.parts.size() < parts) s.parts.resize(parts);
+    if (s.records.size() != blocks * parts) s.records.resize(blocks * parts);
+    for (std::size_t k = first; k < s.items.size(); ++k) s.items[k].run = &Search::enumerate;
+    run_items(s, first, o.threads, search);
+    const std::size_t pairs_first = s.items.size();
     for (std::size_t k = 0; k < parts; ++k) s.items.push_back({&Search::buckets, k, parts});
     for (std::int32_t t : s.oversized) s.items.push_back({&Search::oversized, static_cast<std::size_t>(t), 0});
-    run_items(s, first, o.threads, search);
+    run_items(s, pairs_first, o.threads, search);
     for (const WorkItem& item : s.items) {
       result.pairs.insert(result.pairs.end(), item.pairs.begin(), item.pairs.end());
       result.candidates_tested += item.candidates;
@@ -551,6 +629,7 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
   const IntersectionQueryOptions query{options.cell_size_mm, options.threads, options.self, options.between};
   GuardResult result;
   result.reverted.resize(before.size());
+  result.reverted_between.resize(before.size());
   std::vector<std::vector<std::uint8_t>> active(before.size());
   auto moved = [&](std::size_t m, std::size_t v) { return after[m][v] != before[m].positions_lps_mm[v]; };
   auto any_moved = [&](std::size_t m, std::size_t t) {
@@ -582,6 +661,13 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
                  : " and mesh " + std::to_string(p.mesh_b) + " triangle " + std::to_string(p.tri_b) + " intersect") +
             " with all their vertices at their before positions");
     for (std::size_t m = 0; m < before.size(); ++m) active[m].assign(before[m].triangles.size(), 0);
+    for (const TrianglePair& p : found.pairs)  // contacts first: a vertex of a self pair too still counts as one
+      if (p.mesh_a != p.mesh_b)
+        for (const auto& [mesh, t] : {std::pair{p.mesh_a, p.tri_a}, std::pair{p.mesh_b, p.tri_b}}) {
+          const auto m = static_cast<std::size_t>(mesh);
+          for (std::int32_t v : before[m].triangles[static_cast<std::size_t>(t)])
+            if (moved(m, v)) result.reverted_between[m].push_back(v);
+        }
     for (const TrianglePair& p : found.pairs) {
       revert(p.mesh_a, p.tri_a);
       revert(p.mesh_b, p.tri_b);
@@ -590,6 +676,10 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
   for (auto& r : result.reverted) {
     std::sort(r.begin(), r.end());
     result.total_reverted += static_cast<std::int64_t>(r.size());
+  }
+  for (auto& r : result.reverted_between) {
+    std::sort(r.begin(), r.end());
+    r.erase(std::unique(r.begin(), r.end()), r.end());
   }
   return result;
 }

@@ -104,6 +104,8 @@ struct GuardOptions {
 struct GuardResult {
   //! Per mesh, ascending: vertices whose `after` position differed from `before` and was set back to it.
   std::vector<std::vector<std::int32_t>> reverted;
+  //! Per mesh, ascending: the subset of `reverted` set back for a pair with a triangle of another mesh (a contact).
+  std::vector<std::vector<std::int32_t>> reverted_between;
   int rounds = 0;                            //!< detect-and-revert rounds that found pairs (0: `after` was clean)
   std::int64_t pairs_found_first_round = 0;  //!< intersecting pairs of the tentative configuration
   std::int64_t total_reverted = 0;           //!< sum of reverted sizes

@@ -26,22 +26,36 @@ double median(std::vector<double> x) {
   return *mid;
 }
 
+//! The points (v_k and v'_k) bucketed by cell. A dense table of cell offsets when the grid has at most
+//! kDenseCellsPerPoint cells per point (the usual case: a mesh's box at the median ball radius), else a hash map; the
+//! points are stored in cell order, so a query reads each cell's points contiguously.
 struct HashGrid {
+  static constexpr double kDenseCellsPerPoint = 16;
+
   Vec3 lo{0, 0, 0};
   double h = 1.0;
   std::array<std::int64_t, 3> dims{1, 1, 1};
-  std::vector<Vec3> points;
-  std::vector<std::int32_t> owner;
-  std::vector<std::int32_t> order;                                                 // point indices sorted by cell key
-  std::unordered_map<std::uint64_t, std::pair<std::int32_t, std::int32_t>> cells;  // key -> [begin, end) in order
+  std::vector<Vec3> points;          // input, then in cell order
+  std::vector<std::int32_t> owner;   // input, then in cell order
+  bool dense = false;
+  std::vector<std::int32_t> start;   // dense: per linear cell index (+1), offsets into points
+  std::unordered_map<std::uint64_t, std::pair<std::int32_t, std::int32_t>> cells;  // sparse: key -> [begin, end)
 
   std::int64_t cell_coord(double x, int axis) const {
-    const double c = std::floor((x - lo[axis]) / h);
-    return static_cast<std::int64_t>(std::clamp(c, 0.0, static_cast<double>(dims[axis] - 1)));
+    // floor, clamped to the grid (truncating the clamped, non-negative value is the floor, without a libm call)
+    return static_cast<std::int64_t>(std::clamp((x - lo[axis]) / h, 0.0, static_cast<double>(dims[axis] - 1)));
   }
-  static std::uint64_t key(std::int64_t x, std::int64_t y, std::int64_t z) {
+  std::uint64_t key(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    if (dense) return static_cast<std::uint64_t>(x + dims[0] * (y + dims[1] * z));
     return (static_cast<std::uint64_t>(x) << 42) | (static_cast<std::uint64_t>(y) << 21) |
            static_cast<std::uint64_t>(z);
+  }
+  //! [begin, end) of the points of cell (x, y, z); empty when it holds none.
+  std::pair<std::int32_t, std::int32_t> range(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    const std::uint64_t k = key(x, y, z);
+    if (dense) return {start[k], start[k + 1]};
+    const auto it = cells.find(k);
+    return it == cells.end() ? std::pair<std::int32_t, std::int32_t>{0, 0} : it->second;
   }
 
   void build(double cell) {
@@ -55,20 +69,39 @@ struct HashGrid {
     h = cell;
     for (int a = 0; a < 3; ++a) h = std::max(h, (hi[a] - lo[a]) / (kMaxCellsPerAxis - 1));
     for (int a = 0; a < 3; ++a) dims[a] = static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) / h)) + 1;
+    const double n_cells = static_cast<double>(dims[0]) * static_cast<double>(dims[1]) * static_cast<double>(dims[2]);
+    dense = n_cells <= kDenseCellsPerPoint * static_cast<double>(points.size());
     std::vector<std::uint64_t> keys(points.size());
     for (std::size_t p = 0; p < points.size(); ++p)
       keys[p] = key(cell_coord(points[p][0], 0), cell_coord(points[p][1], 1), cell_coord(points[p][2], 2));
-    order.resize(points.size());
-    for (std::size_t p = 0; p < points.size(); ++p) order[p] = static_cast<std::int32_t>(p);
-    std::sort(order.begin(), order.end(),
-              [&](std::int32_t a, std::int32_t b) { return keys[a] != keys[b] ? keys[a] < keys[b] : a < b; });
-    cells.reserve(points.size());
-    for (std::size_t b = 0; b < order.size();) {
-      std::size_t e = b;
-      while (e < order.size() && keys[order[e]] == keys[order[b]]) ++e;
-      cells.emplace(keys[order[b]], std::pair{static_cast<std::int32_t>(b), static_cast<std::int32_t>(e)});
-      b = e;
+    std::vector<std::int32_t> order(points.size());
+    if (dense) {  // counting sort by cell (stable: ascending point index within a cell)
+      start.assign(static_cast<std::size_t>(n_cells) + 1, 0);
+      for (std::uint64_t k : keys) ++start[k + 1];
+      for (std::size_t c = 0; c + 1 < start.size(); ++c) start[c + 1] += start[c];
+      std::vector<std::int32_t> cursor(start.begin(), start.end() - 1);
+      for (std::size_t p = 0; p < points.size(); ++p)
+        order[static_cast<std::size_t>(cursor[keys[p]]++)] = static_cast<std::int32_t>(p);
+    } else {
+      for (std::size_t p = 0; p < points.size(); ++p) order[p] = static_cast<std::int32_t>(p);
+      std::sort(order.begin(), order.end(),
+                [&](std::int32_t a, std::int32_t b) { return keys[a] != keys[b] ? keys[a] < keys[b] : a < b; });
+      cells.reserve(points.size());
+      for (std::size_t b = 0; b < order.size();) {
+        std::size_t e = b;
+        while (e < order.size() && keys[order[e]] == keys[order[b]]) ++e;
+        cells.emplace(keys[order[b]], std::pair{static_cast<std::int32_t>(b), static_cast<std::int32_t>(e)});
+        b = e;
+      }
     }
+    std::vector<Vec3> sorted_points(points.size());
+    std::vector<std::int32_t> sorted_owner(points.size());
+    for (std::size_t q = 0; q < order.size(); ++q) {
+      sorted_points[q] = points[static_cast<std::size_t>(order[q])];
+      sorted_owner[q] = owner[static_cast<std::size_t>(order[q])];
+    }
+    points.swap(sorted_points);
+    owner.swap(sorted_owner);
   }
 };
 
@@ -167,13 +200,18 @@ SelfIntersectionResult find_self_intersections(const QuadSphere& sphere, const M
         if (box_cells > static_cast<double>(total_points)) {
           for (std::int32_t p = 0; p < total_points; ++p) visit(p);
         } else {
-          for (std::int64_t x = lo[0]; x <= hi[0]; ++x)
-            for (std::int64_t y = lo[1]; y <= hi[1]; ++y)
-              for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
-                const auto it = grid.cells.find(HashGrid::key(x, y, z));
-                if (it == grid.cells.end()) continue;
-                for (std::int32_t q = it->second.first; q < it->second.second; ++q) visit(grid.order[q]);
+          for (std::int64_t z = lo[2]; z <= hi[2]; ++z)
+            for (std::int64_t y = lo[1]; y <= hi[1]; ++y) {
+              if (grid.dense) {  // a row of cells along x is one run of points
+                const auto b = grid.range(lo[0], y, z).first, e = grid.range(hi[0], y, z).second;
+                for (std::int32_t q = b; q < e; ++q) visit(q);
+                continue;
               }
+              for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
+                const auto [b, e] = grid.range(x, y, z);
+                for (std::int32_t q = b; q < e; ++q) visit(q);
+              }
+            }
         }
         std::sort(found.begin(), found.end());
         for (std::int32_t k : found) out.emplace_back(i, k);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <chrono>
+#include <functional>
 #include <cmath>
 #include <ctime>
 #include <iostream>
@@ -280,7 +281,7 @@ TEST_CASE("guard: any thread count and any cell size give the same pairs", "[gua
 }
 
 TEST_CASE("guard: revert_until_clean ends clean by CGAL and reverts few vertices", "[guard]") {
-  std::int64_t total = 0, vertices = 0, rounds = 0;
+  std::int64_t total = 0, vertices = 0, rounds = 0, between = 0;
   for (int seed = 0; seed < 12; ++seed) {
     std::mt19937 rng(100u + static_cast<unsigned>(seed));
     std::uniform_real_distribution<double> U(-1, 1);
@@ -305,6 +306,11 @@ TEST_CASE("guard: revert_until_clean ends clean by CGAL and reverts few vertices
       std::vector<std::uint8_t> rev(after[m].size(), 0);
       for (std::int32_t v : r.reverted[m]) rev[v] = 1;
       REQUIRE(std::is_sorted(r.reverted[m].begin(), r.reverted[m].end()));
+      // The contact reverts: sorted, no duplicates, a subset of the reverts.
+      const auto& rb = r.reverted_between[m];
+      REQUIRE(std::adjacent_find(rb.begin(), rb.end(), std::greater_equal<>()) == rb.end());
+      for (std::int32_t v : rb) REQUIRE(rev[v] == 1);
+      between += static_cast<std::int64_t>(rb.size());
       for (std::size_t v = 0; v < after[m].size(); ++v)
         REQUIRE(after[m][v] == (rev[v] ? before[m].pos[v] : tentative[m][v]));
       vertices += static_cast<std::int64_t>(after[m].size());
@@ -319,8 +325,10 @@ TEST_CASE("guard: revert_until_clean ends clean by CGAL and reverts few vertices
     CHECK(again.total_reverted == 0);
   }
   std::cout << "[guard] revert: " << total << " of " << vertices << " vertices reverted in " << rounds
-            << " rounds over 12 fixtures\n";
+            << " rounds over 12 fixtures, " << between << " of them for contacts\n";
   CHECK(total < vertices / 10);
+  CHECK(between > 0);      // every fixture pushes a vertex of mesh 1 into mesh 0
+  CHECK(between < total);  // and the wild vertices make self pairs
 }
 
 TEST_CASE("guard: a mesh moved into its neighbour is reverted over several rounds, the same for any thread count",
@@ -338,6 +346,8 @@ TEST_CASE("guard: a mesh moved into its neighbour is reverted over several round
   CHECK(r1.rounds == r2.rounds);
   CHECK(after1 == after2);
   CHECK(r1.reverted[0].empty());  // mesh 0 did not move
+  // A rigid translation folds nothing: every pair is between the meshes, so every revert is a contact revert.
+  CHECK(r1.reverted_between == r1.reverted);
   std::vector<Mesh> result = before;
   result[1].pos = after1[1];
   CHECK(cgal_clean(result));
