@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "pipeline/errors.h"
+#include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
@@ -46,7 +47,7 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   std::vector<Vec3> pos;
   std::vector<Triangle> tris;
   std::vector<BoundaryLoop> loops;
-  r.removed_vertices = r.cleanup_faces = 0;
+  r.removed_vertices = r.cleanup_faces = r.junction_holes = 0;
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     StaticRemoval sr;
     try {
@@ -68,7 +69,8 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   }
   r.loops = static_cast<std::int64_t>(loops.size());
   const LoopPairing pairing = pair_loops(pos, loops, o);
-  if (!pairing.unpaired.empty()) {
+  const bool junctions = o.junction_max_hole_vertices > 0;
+  if (!pairing.unpaired.empty() && !junctions) {
     std::string why =
         std::to_string(pairing.unpaired.size()) + " of " + std::to_string(loops.size()) + " boundary loops unpaired";
     for (const std::string& p : pairing.problems) why += "; " + p;
@@ -76,16 +78,53 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   }
   std::vector<std::int32_t> seam;
   r.stitched_triangles = 0;
-  for (const auto& [a, b] : pairing.pairs) {
-    const auto band =
-        zip_loops(pos, loops[static_cast<std::size_t>(a)].vertices, loops[static_cast<std::size_t>(b)].vertices);
+  auto add_band = [&](const std::vector<Triangle>& band) {
     tris.insert(tris.end(), band.begin(), band.end());
     r.stitched_triangles += static_cast<std::int64_t>(band.size());
+  };
+  for (const auto& [a, b] : pairing.pairs) {
+    add_band(zip_loops(pos, loops[static_cast<std::size_t>(a)].vertices, loops[static_cast<std::size_t>(b)].vertices));
     for (std::int32_t l : {a, b})
       seam.insert(seam.end(), loops[static_cast<std::size_t>(l)].vertices.begin(),
                   loops[static_cast<std::size_t>(l)].vertices.end());
   }
-  r.seams = static_cast<std::int64_t>(pairing.pairs.size());
+  std::int64_t seams = static_cast<std::int64_t>(pairing.pairs.size());
+  if (!pairing.unpaired.empty()) {
+    // Junctions: the unpaired loops split into arcs by the mesh they face, facing arcs zipped, the holes where the
+    // bands meet filled.
+    std::vector<BoundaryLoop> rest;
+    for (std::int32_t l : pairing.unpaired) rest.push_back(loops[static_cast<std::size_t>(l)]);
+    const std::vector<LoopArc> arcs = split_loops_by_facing(pos, rest, o.junction_min_arc_vertices);
+    const ArcPairing ap = pair_arcs(pos, arcs, o);
+    if (!ap.unpaired.empty()) {
+      std::string why = std::to_string(pairing.unpaired.size()) + " of " + std::to_string(loops.size()) +
+                        " boundary loops unpaired (junctions: " + std::to_string(ap.unpaired.size()) + " of " +
+                        std::to_string(arcs.size()) + " arcs unpaired)";
+      for (const std::string& p : ap.problems) why += "; " + p;
+      return why;
+    }
+    for (const auto& [x, y] : ap.pairs) {
+      const LoopArc &X = arcs[static_cast<std::size_t>(x)], &Y = arcs[static_cast<std::size_t>(y)];
+      add_band(X.closed ? zip_loops(pos, X.vertices, Y.vertices) : zip_chains(pos, X.vertices, Y.vertices));
+      for (const LoopArc* A : {&X, &Y}) seam.insert(seam.end(), A->vertices.begin(), A->vertices.end());
+    }
+    seams += static_cast<std::int64_t>(ap.pairs.size());
+    std::vector<std::vector<std::int32_t>> holes;
+    try {
+      holes = boundary_loops(tris, pos.size());
+    } catch (const TopologyError& e) {
+      return std::string("junctions: the zipped bands leave a non-simple boundary: ") + e.what();
+    }
+    for (const auto& h : holes) {
+      if (h.size() < 3 || h.size() > static_cast<std::size_t>(o.junction_max_hole_vertices))
+        return "junctions: a hole of " + std::to_string(h.size()) + " vertices is left between the zipped arcs (" +
+               "junction_max_hole_vertices " + std::to_string(o.junction_max_hole_vertices) + ")";
+      add_band(fill_hole(pos, h));
+      seam.insert(seam.end(), h.begin(), h.end());
+      ++r.junction_holes;
+    }
+  }
+  r.seams = seams;
   SurfaceMesh s = compact(pos, tris, seam);
   const SurfaceCheck before = check_surface(s);
   if (!before.ok()) return "zipped surface before relaxation: " + before.problems();

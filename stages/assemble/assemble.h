@@ -32,8 +32,9 @@ struct AssembleResult {
   std::int64_t removed_vertices = 0;     //!< stitch: vertices dropped (static + clean-up)
   std::int64_t cleanup_faces = 0;        //!< stitch: faces removed by the manifold clean-up
   std::int64_t loops = 0;                //!< stitch: boundary loops found
-  std::int64_t seams = 0;                //!< stitch: loop pairs zipped
-  std::int64_t stitched_triangles = 0;   //!< stitch: band triangles
+  std::int64_t seams = 0;                //!< stitch: loop pairs and junction arc pairs zipped
+  std::int64_t junction_holes = 0;       //!< stitch: holes filled where the bands of a junction meet
+  std::int64_t stitched_triangles = 0;   //!< stitch: band and hole-fill triangles
   std::vector<std::int32_t> seam_vertices;  //!< into surface: stitch: loop vertices; union: corefinement vertices
   double mask_closing_voxels = 0.0;      //!< mask-surface: the closing radius that gave a valid surface
   int smoothing_iterations = 0;          //!< stitch: seam relaxation iterations kept

@@ -27,6 +27,13 @@ struct AssembleOptions {
   //! Loop pairing: at least this share of each loop's vertices must have their nearest foreign loop vertex on the
   //! partner loop (otherwise the loop faces several meshes, a junction the zipper does not handle). In (0, 1].
   double min_pair_share = 0.9;
+  //! Junctions (junctions.h): loops left unpaired are split into arcs by the mesh they face; runs of fewer than this
+  //! many vertices facing another mesh join their longer neighbour run. >= 1.
+  int junction_min_arc_vertices = 3;
+  //! Junctions: after the arcs are zipped, the holes left where their bands meet are filled when they have at most
+  //! this many vertices (a triple junction leaves about six); a larger hole fails the stitch. 0 = no junctions (the
+  //! stitch pairs whole loops only).
+  int junction_max_hole_vertices = 24;
   //! Seam relaxation: umbrella smoothing of the seam vertices and this many rings around them (others fixed).
   int smoothing_rings = 2;
   int smoothing_iterations = 30;
@@ -61,6 +68,10 @@ struct AssembleOptions {
                  "boundary loops of two meshes are stitched only when this close on average"),
             real("min_pair_share", min_pair_share, 0.01, 1.0, "",
                  "share of a loop's vertices whose nearest foreign loop is the partner"),
+            integer("junction_min_arc_vertices", junction_min_arc_vertices, 1, 1000, "",
+                    "junctions: shorter runs of loop vertices facing another mesh join their neighbour run"),
+            integer("junction_max_hole_vertices", junction_max_hole_vertices, 0, 1000, "",
+                    "junctions: fill the holes left between zipped arcs up to this size; 0 = whole loops only"),
             integer("smoothing_rings", smoothing_rings, 0, 100, "", "seam relaxation: rings around the seam"),
             integer("smoothing_iterations", smoothing_iterations, 0, 10000, "", "seam relaxation: iterations"),
             real("smoothing_step", smoothing_step, 1e-3, 1.0, "", "seam relaxation: Taubin lambda"),

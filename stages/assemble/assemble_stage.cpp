@@ -83,6 +83,7 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
                       {"static_vertices", r.static_vertices},
                       {"loops", r.loops},
                       {"seams", r.seams},
+                      {"junction_holes", r.junction_holes},
                       {"stitched_triangles", r.stitched_triangles},
                       {"triangles", r.surface.triangles.size()},
                       {"vertices", r.surface.vertices_lps_mm.size()},

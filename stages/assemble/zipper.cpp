@@ -94,36 +94,47 @@ std::vector<Triangle> zip_loops(const std::vector<Vec3>& positions, const std::v
       const double d = norm(P(a[i]) - P(br[k]));
       if (d < dmin) dmin = d, i0 = i, k0 = k;
     }
-  auto A = [&](std::size_t i) { return a[(i0 + i) % n]; };
-  auto B = [&](std::size_t k) { return br[(k0 + k) % m]; };
-  // cost[i][k]: least total diagonal length from diagonal (0, 0) to diagonal (i, k).
-  const double inf = std::numeric_limits<double>::infinity();
-  std::vector<double> cost((n + 1) * (m + 1), inf);
+  // Both loops once around from the closest pair back to it: open chains whose first and last vertices coincide.
+  std::vector<std::int32_t> A(n + 1), Bf(m + 1);
+  for (std::size_t i = 0; i <= n; ++i) A[i] = a[(i0 + i) % n];
+  for (std::size_t k = 0; k <= m; ++k) Bf[k] = br[(k0 + k) % m];
+  return zip_chains(positions, A, {Bf.rbegin(), Bf.rend()});  // zip_chains takes b in its own orientation
+}
+
+std::vector<Triangle> zip_chains(const std::vector<Vec3>& positions, const std::vector<std::int32_t>& a,
+                                 const std::vector<std::int32_t>& b) {
+  if (a.empty() || b.empty())
+    throw InvalidInput("zip_chains: chains of " + std::to_string(a.size()) + " and " + std::to_string(b.size()) +
+                       " vertices (need >= 1 each)");
+  auto P = [&](std::int32_t v) { return positions.at(static_cast<std::size_t>(v)); };
+  const std::vector<std::int32_t> br(b.rbegin(), b.rend());  // b reversed: runs along with a
+  const std::size_t n = a.size() - 1, m = br.size() - 1;     // edges of each chain
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  std::vector<double> cost((n + 1) * (m + 1), kInf);
   std::vector<std::uint8_t> from((n + 1) * (m + 1), 0);  // 1 = came by advancing a, 2 = by advancing b
   auto at = [&](std::size_t i, std::size_t k) { return i * (m + 1) + k; };
   cost[at(0, 0)] = 0;
   for (std::size_t i = 0; i <= n; ++i)
     for (std::size_t k = 0; k <= m; ++k) {
       const double c = cost[at(i, k)];
-      if (c == inf) continue;
+      if (c == kInf) continue;
       if (i < n) {
-        const double d = c + norm(P(A(i + 1)) - P(B(k)));
+        const double d = c + norm(P(a[i + 1]) - P(br[k]));
         if (d < cost[at(i + 1, k)]) cost[at(i + 1, k)] = d, from[at(i + 1, k)] = 1;
       }
       if (k < m) {
-        const double d = c + norm(P(A(i)) - P(B(k + 1)));
+        const double d = c + norm(P(a[i]) - P(br[k + 1]));
         if (d < cost[at(i, k + 1)]) cost[at(i, k + 1)] = d, from[at(i, k + 1)] = 2;
       }
     }
   std::vector<Triangle> band;
-  std::size_t i = n, k = m;
-  while (i > 0 || k > 0) {
+  for (std::size_t i = n, k = m; i > 0 || k > 0;) {
     if (from[at(i, k)] == 1) {
-      --i;  // triangle advancing a from diagonal (i, k): holds the reversed a edge a(i+1) -> a(i)
-      band.push_back({A(i + 1), A(i), B(k)});
+      --i;  // holds a(i + 1) -> a(i), the reversed a edge
+      band.push_back({a[i + 1], a[i], br[k]});
     } else {
-      --k;  // advancing b: holds b'(k) -> b'(k+1), the reversed b edge
-      band.push_back({B(k), B(k + 1), A(i)});
+      --k;  // holds br(k) -> br(k + 1), the reversed b edge
+      band.push_back({br[k], br[k + 1], a[i]});
     }
   }
   std::reverse(band.begin(), band.end());

@@ -16,6 +16,7 @@
 
 #include "pipeline/errors.h"
 #include "stages/assemble/assemble.h"
+#include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/zipper.h"
@@ -233,6 +234,95 @@ TEST_CASE("assemble: zipping concentric circles of 8 and 13 vertices gives a con
   CHECK(signed_volume(p, all) > 0);  // outward: the cone below holds the volume
 }
 
+TEST_CASE("assemble: zipping two facing open chains fills the strip between them, reversed edges once each",
+          "[assemble]") {
+  // Mesh A lies below y = 0 (faces CCW from +z), so its boundary runs in -x: a = (2,0) (1,0) (0,0); mesh B lies above
+  // y = 1, its boundary runs in +x: b = (0,1) (1,1) (2,1). The band is the 2 x 1 strip, 2 + 2 triangles.
+  const std::vector<Vec3> p{{2, 0, 0}, {1, 0, 0}, {0, 0, 0}, {0, 1, 0}, {1, 1, 0}, {2, 1, 0}};
+  const std::vector<std::int32_t> a{0, 1, 2}, b{3, 4, 5};
+  const std::vector<Triangle> band = zip_chains(p, a, b);
+  REQUIRE(band.size() == 4);
+  double area = 0;
+  std::map<std::pair<std::int32_t, std::int32_t>, int> edges;
+  for (const Triangle& t : band) {
+    const Vec3 n = cross(p[static_cast<std::size_t>(t[1])] - p[static_cast<std::size_t>(t[0])],
+                         p[static_cast<std::size_t>(t[2])] - p[static_cast<std::size_t>(t[0])]);
+    CHECK(n[2] > 0);  // the orientation of the meshes around it
+    area += 0.5 * norm(n);
+    for (int k = 0; k < 3; ++k) ++edges[{t[k], t[(k + 1) % 3]}];
+  }
+  CHECK(area == Approx(2.0));
+  for (const auto& [u, v] : std::vector<std::pair<std::int32_t, std::int32_t>>{{1, 0}, {2, 1}, {4, 3}, {5, 4}})
+    CHECK(edges[{u, v}] == 1);  // every chain edge reversed, once
+  CHECK(edges[{0, 5}] + edges[{5, 0}] == 1);  // the end diagonals are the band's own boundary
+  CHECK(edges[{2, 3}] + edges[{3, 2}] == 1);
+  CHECK_THROWS_AS(zip_chains(p, {}, b), InvalidInput);
+}
+
+TEST_CASE("assemble: fill_hole triangulates a hole by least area in the surrounding faces' orientation",
+          "[assemble]") {
+  // A hexagonal hole in an upward-facing surface: its boundary runs clockwise seen from +z.
+  std::vector<Vec3> p;
+  for (int i = 0; i < 6; ++i) p.push_back({std::cos(-M_PI * i / 3), std::sin(-M_PI * i / 3), 0});
+  const std::vector<Triangle> fill = fill_hole(p, {0, 1, 2, 3, 4, 5});
+  REQUIRE(fill.size() == 4);
+  double area = 0;
+  std::map<std::pair<std::int32_t, std::int32_t>, int> edges;
+  for (const Triangle& t : fill) {
+    const Vec3 n = cross(p[static_cast<std::size_t>(t[1])] - p[static_cast<std::size_t>(t[0])],
+                         p[static_cast<std::size_t>(t[2])] - p[static_cast<std::size_t>(t[0])]);
+    CHECK(n[2] > 0);
+    area += 0.5 * norm(n);
+    for (int k = 0; k < 3; ++k) ++edges[{t[k], t[(k + 1) % 3]}];
+  }
+  CHECK(area == Approx(3 * std::sqrt(3.0) / 2));  // the hexagon's area
+  for (int i = 0; i < 6; ++i) CHECK(edges[{(i + 1) % 6, i}] == 1);  // each boundary edge reversed, once
+  // A bent quad: diagonal 1-3 gives 0.5 + 0.866, diagonal 0-2 gives 2 x 0.707; the smaller is taken.
+  const std::vector<Vec3> q{{0, 0, 0}, {1, 0, 0}, {1, 1, 1}, {0, 1, 0}};
+  const std::vector<Triangle> two = fill_hole(q, {3, 2, 1, 0});
+  REQUIRE(two.size() == 2);
+  for (const Triangle& t : two) CHECK(((t[0] == 1 || t[1] == 1 || t[2] == 1) && (t[0] == 3 || t[1] == 3 || t[2] == 3)));
+  CHECK_THROWS_AS(fill_hole(q, {0, 1}), InvalidInput);
+}
+
+TEST_CASE("assemble: a loop facing two meshes splits into two arcs; a whole loop does not pair with part of one",
+          "[assemble]") {
+  // Loop 0 (mesh 0): 12 vertices on a circle of radius 10, 30 degrees apart. Loop 1 (mesh 1): radius 11 beside its
+  // vertices 0-5; loop 2 (mesh 2): radius 11 beside 6-11, plus one vertex 0.1 mm outside loop-0 vertex 3 (noise).
+  std::vector<Vec3> p;
+  auto at = [](double r, int i) { return Vec3{r * std::cos(M_PI * i / 6), r * std::sin(M_PI * i / 6), 0}; };
+  std::vector<BoundaryLoop> loops{{0, {}}, {1, {}}, {2, {}}};
+  auto add = [&](int loop, Vec3 x) {
+    loops[static_cast<std::size_t>(loop)].vertices.push_back(static_cast<std::int32_t>(p.size()));
+    p.push_back(x);
+  };
+  for (int i = 0; i < 12; ++i) add(0, at(10, i));
+  for (int i = 5; i >= 0; --i) add(1, at(11, i));
+  for (int i = 11; i >= 6; --i) add(2, at(11, i));
+  add(2, at(10.1, 3));
+  const std::vector<LoopArc> arcs = split_loops_by_facing(p, loops, 3);
+  std::vector<LoopArc> of0;
+  for (const LoopArc& a : arcs)
+    if (a.loop == 0) of0.push_back(a);
+  REQUIRE(of0.size() == 2);
+  CHECK(of0[0].facing_mesh == 1);
+  CHECK(of0[0].vertices == std::vector<std::int32_t>{0, 1, 2, 3, 4, 5});  // vertex 3's single vote is noise
+  CHECK(of0[1].facing_mesh == 2);
+  CHECK(of0[1].vertices == std::vector<std::int32_t>{6, 7, 8, 9, 10, 11});
+  CHECK_FALSE(of0[0].closed);
+  // Without the noise filter vertex 3 is an arc of its own.
+  std::size_t unfiltered = 0;
+  for (const LoopArc& a : split_loops_by_facing(p, loops, 1)) unfiltered += a.loop == 0;
+  CHECK(unfiltered == 4);
+  // Loop 1 faces only mesh 0: one closed arc, which cannot pair with loop 0's open arc facing it.
+  const ArcPairing ap = pair_arcs(p, arcs, {});
+  bool reported = false;
+  for (const std::string& why : ap.problems)
+    reported = reported || why.find("a whole loop against a part") != std::string::npos;
+  CHECK(reported);
+  CHECK_THROWS_AS(split_loops_by_facing(p, loops, 0), InvalidInput);
+}
+
 TEST_CASE("assemble: every contact fixture gives one valid surface close to its partial meshes", "[assemble]") {
   for (const std::string& name : test::contact_fixture_names()) {
     DYNAMIC_SECTION(name) {
@@ -268,7 +358,8 @@ TEST_CASE("assemble: every contact fixture gives one valid surface close to its 
       std::cout << "assemble " << name << ": " << parts.size() << " meshes, path " << assemble_path_name(r.path)
                 << (r.fallback_reason.empty() ? "" : " (after: " + r.fallback_reason + ")") << ", "
                 << s.triangles.size() << " triangles, static " << r.static_vertices << ", loops " << r.loops
-                << ", seams " << r.seams << ", band " << r.stitched_triangles << ", volume " << volume
+                << ", seams " << r.seams << ", junction holes " << r.junction_holes << ", band " << r.stitched_triangles
+                << ", volume " << volume
                 << " vs partial sum " << sum << " + gap " << gap << " = " << reference << " ("
                 << 100 * (volume - reference) / reference << " %), Hausdorff " << to_parts << " / " << to_result
                 << " mm, dihedral seam median/p95 " << r.dihedral.seam_median_deg << "/" << r.dihedral.seam_p95_deg
@@ -282,18 +373,19 @@ TEST_CASE("assemble: every contact fixture gives one valid surface close to its 
       CHECK_FALSE(test::cgal_self_intersects(s.vertices_lps_mm, s.triangles));
       CHECK(volume > 0);
       // The reference counts the partial meshes and the gap between facing static patches, not the voids where 3+
-      // meshes meet (filled by the union) nor the creases along contact rims (bridged by both paths): for "eight",
-      // whose 12 contact edges and centre are such voids, the measured excess was 1.5 %, so its bound is 2 %.
+      // meshes meet (filled by the junction holes' fills or the union) nor the creases along contact rims (bridged by
+      // every path): for "eight", whose 12 contact edges and centre are such voids, the measured excess was 1.87 %
+      // (stitched with junctions; 1.5 % through the union-wide path before), so its bound is 2 %.
       CHECK(std::abs(volume - reference) <= (name == "eight" ? 0.02 : 0.01) * reference);
-      // Issue 4 asks for less than one voxel both ways. "eight" misses it from the result to the parts: its junctions
-      // go through the union-wide path, whose dilation pushes the contact zones out; measured 1.55 mm = 1.03 voxel
-      // (2026-12-14, after the segment stage's step-edge change), so its bound is 1.1 voxel until junctions are
-      // stitched.
-      CHECK(to_parts < (name == "eight" ? 1.1 : 1.0) * f.voxel_mm);
+      // Issue 4 asks for less than one voxel both ways.
+      CHECK(to_parts < f.voxel_mm);
       CHECK(to_result < f.voxel_mm);
       // The seam's 95th percentile dihedral angle is no worse than the rest's (its median is: see the report).
       if (r.dihedral.seam_edges > 0) CHECK(r.dihedral.seam_p95_deg <= r.dihedral.rest_p95_deg);
       if (parts.size() == 1) CHECK(r.path == AssemblePath::Single);
+      // Every multi-mesh fixture stitches, junctions of 3 to 8 meshes included (arcs and hole fills).
+      if (parts.size() > 1) CHECK(r.path == AssemblePath::Stitch);
+      if (name == "three_junction" || name == "four" || name == "eight") CHECK(r.junction_holes > 0);
     }
   }
 }
