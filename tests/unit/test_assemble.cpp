@@ -160,6 +160,25 @@ double gap_band_mm3(const std::vector<PartialMesh>& meshes) {
   return v;
 }
 
+//! A triangle set in the z = 0 plane: its total area, whether every triangle faces +z (counter-clockwise seen from
+//! above), and how often each directed edge occurs.
+struct FlatPatch {
+  double area = 0;
+  bool all_up = true;
+  std::map<std::pair<std::int32_t, std::int32_t>, int> edges;
+};
+FlatPatch flat_patch(const std::vector<Vec3>& p, const std::vector<Triangle>& tris) {
+  FlatPatch f;
+  for (const Triangle& t : tris) {
+    const Vec3 n = cross(p[static_cast<std::size_t>(t[1])] - p[static_cast<std::size_t>(t[0])],
+                         p[static_cast<std::size_t>(t[2])] - p[static_cast<std::size_t>(t[0])]);
+    f.all_up = f.all_up && n[2] > 0;
+    f.area += 0.5 * norm(n);
+    for (int k = 0; k < 3; ++k) ++f.edges[{t[k], t[(k + 1) % 3]}];
+  }
+  return f;
+}
+
 }  // namespace
 
 TEST_CASE("assemble: removing the static apex of an octahedron leaves the equator as one loop", "[assemble]") {
@@ -242,16 +261,10 @@ TEST_CASE("assemble: zipping two facing open chains fills the strip between them
   const std::vector<std::int32_t> a{0, 1, 2}, b{3, 4, 5};
   const std::vector<Triangle> band = zip_chains(p, a, b);
   REQUIRE(band.size() == 4);
-  double area = 0;
-  std::map<std::pair<std::int32_t, std::int32_t>, int> edges;
-  for (const Triangle& t : band) {
-    const Vec3 n = cross(p[static_cast<std::size_t>(t[1])] - p[static_cast<std::size_t>(t[0])],
-                         p[static_cast<std::size_t>(t[2])] - p[static_cast<std::size_t>(t[0])]);
-    CHECK(n[2] > 0);  // the orientation of the meshes around it
-    area += 0.5 * norm(n);
-    for (int k = 0; k < 3; ++k) ++edges[{t[k], t[(k + 1) % 3]}];
-  }
-  CHECK(area == Approx(2.0));
+  FlatPatch f = flat_patch(p, band);
+  auto& edges = f.edges;
+  CHECK(f.all_up);  // the orientation of the meshes around it
+  CHECK(f.area == Approx(2.0));
   for (const auto& [u, v] : std::vector<std::pair<std::int32_t, std::int32_t>>{{1, 0}, {2, 1}, {4, 3}, {5, 4}})
     CHECK(edges[{u, v}] == 1);  // every chain edge reversed, once
   CHECK(edges[{0, 5}] + edges[{5, 0}] == 1);  // the end diagonals are the band's own boundary
@@ -266,16 +279,10 @@ TEST_CASE("assemble: fill_hole triangulates a hole by least area in the surround
   for (int i = 0; i < 6; ++i) p.push_back({std::cos(-M_PI * i / 3), std::sin(-M_PI * i / 3), 0});
   const std::vector<Triangle> fill = fill_hole(p, {0, 1, 2, 3, 4, 5});
   REQUIRE(fill.size() == 4);
-  double area = 0;
-  std::map<std::pair<std::int32_t, std::int32_t>, int> edges;
-  for (const Triangle& t : fill) {
-    const Vec3 n = cross(p[static_cast<std::size_t>(t[1])] - p[static_cast<std::size_t>(t[0])],
-                         p[static_cast<std::size_t>(t[2])] - p[static_cast<std::size_t>(t[0])]);
-    CHECK(n[2] > 0);
-    area += 0.5 * norm(n);
-    for (int k = 0; k < 3; ++k) ++edges[{t[k], t[(k + 1) % 3]}];
-  }
-  CHECK(area == Approx(3 * std::sqrt(3.0) / 2));  // the hexagon's area
+  FlatPatch f = flat_patch(p, fill);
+  auto& edges = f.edges;
+  CHECK(f.all_up);
+  CHECK(f.area == Approx(3 * std::sqrt(3.0) / 2));  // the hexagon's area
   for (int i = 0; i < 6; ++i) CHECK(edges[{(i + 1) % 6, i}] == 1);  // each boundary edge reversed, once
   // A bent quad: diagonal 1-3 gives 0.5 + 0.866, diagonal 0-2 gives 2 x 0.707; the smaller is taken.
   const std::vector<Vec3> q{{0, 0, 0}, {1, 0, 0}, {1, 1, 1}, {0, 1, 0}};
