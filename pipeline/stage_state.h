@@ -26,7 +26,7 @@
 namespace psm {
 
 //! Bumped whenever the file layout or a serialized type changes; files of another version are not loaded.
-inline constexpr std::uint32_t kStageStateFormatVersion = 2;
+inline constexpr std::uint32_t kStageStateFormatVersion = 3;
 
 struct StageStateWriteOptions {
   int zlib_level = 1;          //!< 0 (store) .. 9; 1 is the fastest and close in size to 3 on volumes

@@ -11,6 +11,7 @@
 
 #include "pipeline/errors.h"
 #include "pipeline/parallel.h"
+#include "stages/segment/contact_closing.h"
 #include "stages/segment/correspondence.h"
 #include "stages/segment/intersection_guard.h"
 #include "stages/segment/rasterize.h"
@@ -67,6 +68,16 @@ std::optional<Vec3> retreat_target(const FeatureModel& model, const Volume& volu
     return origin - (0.5 * (lo + hi)) * normal;
   }
   return std::nullopt;
+}
+
+//! Mean distance of the vertices from their centroid.
+double mean_radius_mm(const std::vector<Vec3>& positions) {
+  Vec3 c{0, 0, 0};
+  for (const Vec3& p : positions) c = c + p;
+  c = (1.0 / static_cast<double>(positions.size())) * c;
+  double radius = 0.0;
+  for (const Vec3& p : positions) radius += norm(p - c);
+  return radius / static_cast<double>(positions.size());
 }
 
 //! Mutable per-mesh state across iterations.
@@ -145,16 +156,8 @@ void step_mesh(const QuadSphere& sphere, const Volume& volume, const FeatureMode
   const std::vector<Vec3> normals = vertex_normals(sphere, run.positions);
   // Step limit max(max_step_voxels * h, max_step_rel * mean radius). A feature beyond it would be pulled in to it
   // anyway, and with inflate_solitary a ray without a feature aims at it too, so the rays stop there.
-  double limit = 0.0;
-  {
-    Vec3 c{0, 0, 0};
-    for (const Vec3& p : run.positions) c = c + p;
-    c = (1.0 / static_cast<double>(n)) * c;
-    double radius = 0.0;
-    for (const Vec3& p : run.positions) radius += norm(p - c);
-    radius /= static_cast<double>(n);
-    limit = std::max(opt.iteration.max_step_voxels * g.min_spacing_mm(), opt.iteration.max_step_rel * radius);
-  }
+  const double limit = std::max(opt.iteration.max_step_voxels * g.min_spacing_mm(),
+                                opt.iteration.max_step_rel * mean_radius_mm(run.positions));
   if (limit > 0.0 && opt.iteration.inflate_solitary) search_mm = std::min(search_mm, limit);
 
   // 1. correspondence search for the vertices that still search
@@ -438,6 +441,32 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     rec.iteration = k;
     rec.search_length_mm = search_length_mm(g, k, options.schedule);
 
+    // 0. contact closing (psmesh addition): static vertices move toward the other meshes of their organ. Their
+    // static positions are the proposals; the solve carries the neighbours along and the guard (step 8) checks them.
+    if (runs.size() > 1 && options.iteration.contact_closing) {
+      const IterationOptions& it = options.iteration;
+      const double h = g.min_spacing_mm();
+      double largest_radius = 0.0;
+      for (const MeshRun& r : runs) largest_radius = std::max(largest_radius, mean_radius_mm(r.positions));
+      const ContactClosingOptions cc{
+          .gap_mm = it.contact_gap_voxels * h,
+          .max_step_mm = it.contact_step_voxels * h,
+          .reach_mm = std::max(it.contact_reach_voxels * h, it.contact_reach_rel * largest_radius),
+          .threads = all_threads};
+      std::vector<ClosingMesh> views(runs.size());
+      for (std::size_t m = 0; m < runs.size(); ++m)
+        views[m] = {.organ = runs[m].organ,
+                    .triangles = sphere.triangles,
+                    .positions_lps_mm = runs[m].positions,
+                    .is_static = runs[m].is_static};
+      const ContactClosingResult cr = close_contact_gaps(views, cc);
+      for (std::size_t m = 0; m < runs.size(); ++m)
+        for (const ClosingMove& mv : cr.moves[m])
+          runs[m].static_position[static_cast<std::size_t>(mv.vertex)] = mv.position_lps_mm;
+      rec.contact_moved = cr.moved;
+      rec.contact_gap_mm = cr.mean_gap_mm;
+    }
+
     // Steps 1-6, parallel over meshes (dynamic assignment; each mesh is computed by exactly one worker).
     std::atomic<std::size_t> next_mesh{0};
     std::atomic<bool> stop{false};
@@ -516,6 +545,9 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
       }
       count += static_cast<std::int64_t>(r.positions.size());
       std::swap(r.positions, r.next);
+      // A static vertex the guard set back returns to where it was: its static position follows.
+      for (std::size_t i = 0; i < r.positions.size(); ++i)
+        if (r.is_static[i]) r.static_position[i] = r.positions[i];
       rec.border_hits += r.border_hits;
       rec.search_cpu_s += r.search_s;
       rec.checks_cpu_s += r.checks_s;

@@ -56,6 +56,8 @@ struct IterationRecord {
   std::int64_t newly_static = 0;    //!< vertices made static by the inter-mesh test in this iteration
   std::int64_t guard_reverted = 0;  //!< vertices reverted by the intersection guard
   std::int64_t guard_static = 0;    //!< of those, vertices made static (IterationOptions::guard_static_after)
+  std::int64_t contact_moved = 0;   //!< static vertices moved by contact closing (IterationOptions::contact_closing)
+  double contact_gap_mm = 0.0;      //!< mean distance of static vertices to the other meshes of their organ, before
   int guard_rounds = 0;
   double wall_s = 0.0, mesh_steps_s = 0.0, intermesh_s = 0.0, guard_s = 0.0;
   // Per-step CPU time summed over meshes (the mesh steps run in parallel, so these add up to more than mesh_steps_s).

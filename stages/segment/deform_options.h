@@ -81,6 +81,20 @@ struct IterationOptions {
   //! iteration and the loop ran into max_iterations). 1 freezes contacts at once, which keeps meshes from sliding
   //! along each other into corners (Dice -0.01 to -0.015 on the L-shape and touching-balls fixtures).
   int guard_static_after = 3;
+  //! psmesh addition (stages/segment/contact_closing.h): static vertices freeze up to a step limit short of the mesh
+  //! they met (a median 1.8-2.8 mm, up to 25 mm, on the real livers) and the assemble stage has to bridge that.
+  //! Each iteration every static vertex moves toward the nearest point of the organ's other meshes by a quarter of the
+  //! gap above contact_gap_voxels, at most contact_step_voxels, if that point lies within
+  //! max(contact_reach_voxels * voxel, contact_reach_rel * the largest mean mesh radius); the guard checks the moves.
+  //! Off by default: it closes the gaps (phantom median 0.73-0.97 -> 0.22-0.24 mm) but the assemble stage does not
+  //! gain yet (the surfaces still part steeply past the contact, so the rims stay 4-7 mm apart) and on the sphere
+  //! fixtures the triple junction then fails the stitch (4 self-intersecting face pairs) and 4 and 8 spheres exceed
+  //! their volume bounds (1.02 %, 2.16 %).
+  bool contact_closing = false;
+  double contact_gap_voxels = 0.25;
+  double contact_step_voxels = 1.0;
+  double contact_reach_voxels = 4.0;
+  double contact_reach_rel = 0.25;
   int threads = 0;             //!< 0 = all cores; results do not depend on it
 
   std::vector<Param> params() {
@@ -108,6 +122,15 @@ struct IterationOptions {
             integer("guard_static_after", guard_static_after, 0, 100000, "iterations",
                     "a vertex the guard sets back this many iterations in a row for touching another mesh becomes "
                     "static; 0 = never"),
+            flag("contact_closing", contact_closing,
+                 "static contact vertices move toward the other meshes of their organ until the gap is closed"),
+            real("contact_gap_voxels", contact_gap_voxels, 0.0, 100.0, "voxels", "contact closing: gap left"),
+            real("contact_step_voxels", contact_step_voxels, 1e-3, 100.0, "voxels",
+                 "contact closing: largest move of a vertex per iteration"),
+            real("contact_reach_voxels", contact_reach_voxels, 1e-3, 1000.0, "voxels",
+                 "contact closing: static vertices farther from the other meshes stay (or contact_reach_rel)"),
+            real("contact_reach_rel", contact_reach_rel, 0.0, 100.0, "",
+                 "contact closing: reach relative to the largest mean mesh radius (or contact_reach_voxels)"),
             integer("threads", threads, 0, 1024, "", "worker threads; 0 = all cores")};
   }
 };

@@ -42,6 +42,8 @@ nlohmann::json history_json(const DeformResult& r) {
                  {"newly_static", it.newly_static},
                  {"guard_reverted", it.guard_reverted},
                  {"guard_static", it.guard_static},
+                 {"contact_moved", it.contact_moved},
+                 {"contact_gap_mm", it.contact_gap_mm},
                  {"guard_rounds", it.guard_rounds}});
   return h;
 }
@@ -159,6 +161,7 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
     options.search.edge_refine_voxels = 0.0;
     options.search.step_edge_sigmas = 0.0;
     options.iteration.inflate_solitary = false;
+    options.iteration.contact_closing = false;
     options.iteration.convergence = ConvergenceMeasure::Mean;
   }
 
