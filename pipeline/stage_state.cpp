@@ -290,7 +290,7 @@ LabelCounts get_labels(Decoder& d) {
   return c;
 }
 
-constexpr std::size_t kRecordBytes = 4 + 6 * 8 + 5 * 8 + 5 * 8 + 4 + 8 * 8;
+constexpr std::size_t kRecordBytes = 4 + 6 * 8 + 5 * 8 + 6 * 8 + 4 + 8 * 8;
 
 void put_record(Encoder& e, const IterationRecord& r) {
   e.i32(r.iteration);
@@ -298,7 +298,8 @@ void put_record(Encoder& e, const IterationRecord& r) {
                    r.volume_change_rel})
     e.f64(v);
   put_labels(e, r.labels);
-  for (std::int64_t v : {r.border_hits, r.newly_static, r.guard_reverted, r.guard_static, r.contact_moved}) e.i64(v);
+  for (std::int64_t v : {r.border_hits, r.newly_static, r.guard_reverted, r.guard_static, r.guard_frozen, r.contact_moved})
+    e.i64(v);
   e.i32(r.guard_rounds);
   for (double v : {r.contact_gap_mm, r.wall_s, r.mesh_steps_s, r.intermesh_s, r.guard_s, r.search_cpu_s, r.checks_cpu_s,
                    r.solve_cpu_s})
@@ -312,7 +313,7 @@ IterationRecord get_record(Decoder& d) {
                     &r.volume_ml, &r.volume_change_rel})
     *v = d.f64();
   r.labels = get_labels(d);
-  for (std::int64_t* v : {&r.border_hits, &r.newly_static, &r.guard_reverted, &r.guard_static, &r.contact_moved})
+  for (std::int64_t* v : {&r.border_hits, &r.newly_static, &r.guard_reverted, &r.guard_static, &r.guard_frozen, &r.contact_moved})
     *v = d.i64();
   r.guard_rounds = d.i32();
   for (double* v :

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <iterator>
 #include <optional>
 #include <sstream>
 
@@ -85,10 +86,12 @@ struct MeshRun {
   std::int32_t organ = 0;
   double radius_mm = 0.0;
   std::vector<Vec3> positions;
-  std::vector<std::uint8_t> is_static;
+  std::vector<std::uint8_t> is_static;  //!< pinned at static_position: a static contact vertex, or frozen
+  std::vector<std::uint8_t> frozen;     //!< of those, frozen for a pair within the mesh (reported mesh-intersecting)
   std::vector<Vec3> static_position;
   std::vector<VertexLabel> labels;
   std::vector<std::int32_t> guard_strikes;  //!< consecutive iterations the between-mesh guard set the vertex back
+  std::vector<std::int32_t> self_strikes;   //!< consecutive iterations the guard set it back for a pair in the mesh
   std::optional<LaplacianSolver> solver;
   // outputs of the current iteration
   std::vector<Vec3> next;
@@ -104,6 +107,11 @@ void validate_options(const DeformOptions& o) {
   if (it.convergence_window < 1) throw ConfigError("deform: convergence_window must be >= 1");
   if (!(it.convergence_volume_rel >= 0.0))
     throw ConfigError("deform: convergence_volume_rel must be >= 0, got " + std::to_string(it.convergence_volume_rel));
+  if (it.guard_freeze_after < 0)
+    throw ConfigError("deform: guard_freeze_after must be >= 0, got " + std::to_string(it.guard_freeze_after));
+  if (!(it.tangential_relaxation >= 0.0 && it.tangential_relaxation <= 1.0))
+    throw ConfigError("deform: tangential_relaxation must be in [0, 1], got " +
+                      std::to_string(it.tangential_relaxation));
   if (it.guard_static_after < 0)
     throw ConfigError("deform: guard_static_after must be >= 0, got " + std::to_string(it.guard_static_after));
   if (!(it.intermesh_tau >= -1.0 && it.intermesh_tau <= 0.0))
@@ -232,6 +240,9 @@ void step_mesh(const QuadSphere& sphere, const Volume& volume, const FeatureMode
     const std::vector<Vec3> solved = run.solver->solve(delta, constraints, &run.positions);  // warm start
     for (std::size_t i = 0; i < n; ++i) run.next[i] = (1.0 - a) * run.positions[i] + a * solved[i];
   }
+  // Tangential relaxation: spread the vertices evenly over the surface without moving it along its normals.
+  if (const double lambda = opt.iteration.tangential_relaxation; lambda > 0.0)
+    run.next = relax_tangentially(sphere.neighbours, run.next, vertex_normals(sphere, run.next), lambda);
   for (std::size_t i = 0; i < n; ++i)
     if (run.is_static[i]) run.next[i] = run.static_position[i];
   run.labels = state.labels;
@@ -390,6 +401,8 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     r.is_static.assign(r.positions.size(), 0);
     r.static_position.assign(r.positions.size(), Vec3{0, 0, 0});
     r.guard_strikes.assign(r.positions.size(), 0);
+    r.frozen.assign(r.positions.size(), 0);
+    r.self_strikes.assign(r.positions.size(), 0);
     r.labels.assign(r.positions.size(), VertexLabel::Free);
     r.solver.emplace(sphere.neighbours, options.laplacian);
   }
@@ -428,7 +441,8 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
       meshes[m].positions_lps_mm = runs[m].positions;
       meshes[m].labels = runs[m].labels;
       for (std::size_t i = 0; i < runs[m].labels.size(); ++i)
-        if (runs[m].is_static[i]) meshes[m].labels[i] = VertexLabel::Static;
+        if (runs[m].is_static[i])
+          meshes[m].labels[i] = runs[m].frozen[i] ? VertexLabel::MeshIntersecting : VertexLabel::Static;
     }
     return meshes;
   };
@@ -454,11 +468,16 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
           .reach_mm = std::max(it.contact_reach_voxels * h, it.contact_reach_rel * largest_radius),
           .threads = all_threads};
       std::vector<ClosingMesh> views(runs.size());
-      for (std::size_t m = 0; m < runs.size(); ++m)
+      std::vector<std::vector<std::uint8_t>> contact(runs.size());  // static, not frozen
+      for (std::size_t m = 0; m < runs.size(); ++m) {
+        contact[m] = runs[m].is_static;
+        for (std::size_t i = 0; i < contact[m].size(); ++i)
+          contact[m][i] = static_cast<std::uint8_t>(contact[m][i] && !runs[m].frozen[i]);
         views[m] = {.organ = runs[m].organ,
                     .triangles = sphere.triangles,
                     .positions_lps_mm = runs[m].positions,
-                    .is_static = runs[m].is_static};
+                    .is_static = contact[m]};
+      }
       const ContactClosingResult cr = close_contact_gaps(views, cc);
       for (std::size_t m = 0; m < runs.size(); ++m)
         for (const ClosingMove& mv : cr.moves[m])
@@ -528,6 +547,26 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
             ++rec.guard_static;
           }
         }
+      // Frozen: set back for a pair within its own mesh (not for a contact) guard_freeze_after iterations in a row.
+      if (options.iteration.guard_freeze_after > 0)
+        for (std::size_t m = 0; m < runs.size(); ++m) {
+          std::vector<std::int32_t> own;
+          std::set_difference(gr.reverted[m].begin(), gr.reverted[m].end(), gr.reverted_between[m].begin(),
+                              gr.reverted_between[m].end(), std::back_inserter(own));
+          std::vector<std::int32_t>& strikes = runs[m].self_strikes;
+          std::vector<std::int32_t> previous(strikes.size(), 0);
+          previous.swap(strikes);
+          for (const std::int32_t v : own) {
+            const auto i = static_cast<std::size_t>(v);
+            strikes[i] = previous[i] + 1;
+            if (runs[m].is_static[i] || strikes[i] < options.iteration.guard_freeze_after) continue;
+            runs[m].is_static[i] = 1;
+            runs[m].frozen[i] = 1;
+            runs[m].static_position[i] = runs[m].positions[i];
+            runs[m].labels[i] = VertexLabel::MeshIntersecting;
+            ++rec.guard_frozen;
+          }
+        }
       for (std::size_t m = 0; m < runs.size(); ++m) runs[m].next = std::move(after[m]);
     }
     const auto t3 = Clock::now();
@@ -541,7 +580,8 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
         sum += d;
         moved.push_back(d);
         rec.max_displacement_mm = std::max(rec.max_displacement_mm, d);
-        rec.labels.add(r.is_static[i] ? VertexLabel::Static : r.labels[i]);
+        rec.labels.add(r.is_static[i] ? (r.frozen[i] ? VertexLabel::MeshIntersecting : VertexLabel::Static)
+                                      : r.labels[i]);
       }
       count += static_cast<std::int64_t>(r.positions.size());
       std::swap(r.positions, r.next);

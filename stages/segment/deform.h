@@ -56,6 +56,7 @@ struct IterationRecord {
   std::int64_t newly_static = 0;    //!< vertices made static by the inter-mesh test in this iteration
   std::int64_t guard_reverted = 0;  //!< vertices reverted by the intersection guard
   std::int64_t guard_static = 0;    //!< of those, vertices made static (IterationOptions::guard_static_after)
+  std::int64_t guard_frozen = 0;    //!< of those, vertices frozen for a pair in their own mesh (guard_freeze_after)
   std::int64_t contact_moved = 0;   //!< static vertices moved by contact closing (IterationOptions::contact_closing)
   double contact_gap_mm = 0.0;      //!< mean distance of static vertices to the other meshes of their organ, before
   int guard_rounds = 0;

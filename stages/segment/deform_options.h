@@ -81,6 +81,23 @@ struct IterationOptions {
   //! iteration and the loop ran into max_iterations). 1 freezes contacts at once, which keeps meshes from sliding
   //! along each other into corners (Dice -0.01 to -0.015 on the L-shape and touching-balls fixtures).
   int guard_static_after = 3;
+  //! psmesh addition: a vertex the guard sets back this many iterations in a row for a pair within its own mesh (two
+  //! parts of one mesh pressing on each other) is frozen there: pinned like a static vertex, but labelled
+  //! mesh-intersecting and kept by the assemble stage (it faces no other mesh). Without it, on three of the four MR
+  //! livers the guard set back 65-67 % of all vertices in the last iteration (MR02 31 %, CT 11 %): they kept
+  //! proposing the same crossing moves (the first round alone found ~22 000 intersecting pairs on MR03). With it that
+  //! is 0-2 %; 25-55 % of the MR vertices (CT 8 %) end frozen, and the MR livers' mean segment Dice rose from 0.727 to
+  //! 0.735. 0 = never.
+  int guard_freeze_after = 3;
+  //! psmesh addition: after the time step each free vertex moves this share of the tangential part of (mean of its 4
+  //! neighbours - itself). The Laplacian prior keeps the current shape, spacing included, so without it the meshes
+  //! bunch up where they press into corners (edges down to 0.2 mm) and stretch elsewhere (up to 17 mm on MR03). With
+  //! guard_freeze_after 3, the segment Dice of the four MR livers averaged 0.749 / 0.759 / 0.767 / 0.757 at 0.3 / 0.5 /
+  //! 0.75 / 1 (0.727 with neither, 0.736 freezing alone); CT and the phantom moved by at most 0.001. Off by default
+  //! (0.75 recommended for MR) because the assemble stage's sphere fixtures then leave their bounds: at 0.75 the
+  //! triple junction's facing arcs end 4.0-4.8 mm apart and it falls back to the union, and with the contact rims kept
+  //! out of the relaxation it stitches but 1.54-1.60 mm (> 1 voxel) from its parts, 4 spheres +1.07 % in volume.
+  double tangential_relaxation = 0.0;
   //! psmesh addition (stages/segment/contact_closing.h): static vertices freeze up to a step limit short of the mesh
   //! they met (a median 1.8-2.8 mm, up to 25 mm, on the real livers) and the assemble stage has to bridge that.
   //! Each iteration every static vertex moves toward the nearest point of the organ's other meshes by a quarter of the
@@ -122,6 +139,11 @@ struct IterationOptions {
             integer("guard_static_after", guard_static_after, 0, 100000, "iterations",
                     "a vertex the guard sets back this many iterations in a row for touching another mesh becomes "
                     "static; 0 = never"),
+            integer("guard_freeze_after", guard_freeze_after, 0, 100000, "iterations",
+                    "a vertex the guard sets back this many iterations in a row for a pair within its own mesh is "
+                    "frozen (mesh-intersecting); 0 = never"),
+            real("tangential_relaxation", tangential_relaxation, 0.0, 1.0, "",
+                 "share of the tangential offset to the neighbours' mean each free vertex moves per iteration"),
             flag("contact_closing", contact_closing,
                  "static contact vertices move toward the other meshes of their organ until the gap is closed"),
             real("contact_gap_voxels", contact_gap_voxels, 0.0, 100.0, "voxels", "contact closing: gap left"),

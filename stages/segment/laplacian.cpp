@@ -427,6 +427,20 @@ std::vector<Vec3> laplacian_coordinates(const std::vector<std::vector<std::int32
   return coordinates(neighbours, positions);
 }
 
+std::vector<Vec3> relax_tangentially(const std::vector<std::array<std::int32_t, 4>>& neighbours,
+                                     const std::vector<Vec3>& positions, const std::vector<Vec3>& normals, double lambda) {
+  if (normals.size() != positions.size())
+    throw InvalidInput("relax_tangentially: " + std::to_string(normals.size()) + " normals for " +
+                       std::to_string(positions.size()) + " vertices");
+  if (!(lambda >= 0.0 && lambda <= 1.0))
+    throw InvalidInput("relax_tangentially: lambda must be in [0, 1], got " + std::to_string(lambda));
+  const std::vector<Vec3> delta = laplacian_coordinates(neighbours, positions);
+  std::vector<Vec3> out(positions.size());
+  for (std::size_t i = 0; i < positions.size(); ++i)
+    out[i] = positions[i] + lambda * (delta[i] - dot(delta[i], normals[i]) * normals[i]);
+  return out;
+}
+
 struct LaplacianSolver::Impl {
   int n = 0;
   LaplacianOptions options;

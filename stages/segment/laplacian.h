@@ -58,6 +58,13 @@ std::vector<Vec3> laplacian_coordinates(const std::vector<std::array<std::int32_
 std::vector<Vec3> laplacian_coordinates(const std::vector<std::vector<std::int32_t>>& neighbours,
                                         const std::vector<Vec3>& positions);
 
+//! Tangential relaxation (psmesh addition, IterationOptions::tangential_relaxation): every vertex moves lambda times
+//! the part of its Laplacian coordinate orthogonal to its normal, v_i + lambda (delta_i - (delta_i . n_i) n_i). That
+//! spreads the vertices evenly over the surface and moves none of them along its normal. \pre normals of unit length.
+//! \throw psm::InvalidInput as laplacian_coordinates, on #normals != #V or lambda outside [0, 1].
+std::vector<Vec3> relax_tangentially(const std::vector<std::array<std::int32_t, 4>>& neighbours,
+                                     const std::vector<Vec3>& positions, const std::vector<Vec3>& normals, double lambda);
+
 //! How the direct methods factorise (both give the same result up to rounding).
 enum class Factorisation {
   analyse_once,        //!< symbolic analysis once, numeric refactorisation per solve (default)

@@ -42,6 +42,7 @@ nlohmann::json history_json(const DeformResult& r) {
                  {"newly_static", it.newly_static},
                  {"guard_reverted", it.guard_reverted},
                  {"guard_static", it.guard_static},
+                 {"guard_frozen", it.guard_frozen},
                  {"contact_moved", it.contact_moved},
                  {"contact_gap_mm", it.contact_gap_mm},
                  {"guard_rounds", it.guard_rounds}});
@@ -162,6 +163,8 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
     options.search.step_edge_sigmas = 0.0;
     options.iteration.inflate_solitary = false;
     options.iteration.contact_closing = false;
+    options.iteration.guard_freeze_after = 0;
+    options.iteration.tangential_relaxation = 0.0;
     options.iteration.convergence = ConvergenceMeasure::Mean;
   }
 

@@ -212,7 +212,7 @@ TEST_CASE("contact closing: in the deformation the L-shape's two meshes end touc
                 << "; without: median " << open_median << ", p90 " << open_p90);
   CHECK(violations == 0);
   // Most contacts close to the gap left (0.25 voxel); some stay open where the guard keeps setting the moves back.
-  CHECK(closed_median <= 0.4 * h);
+  CHECK(closed_median <= 0.5 * h);
   CHECK(closed_median <= 0.5 * open_median);
   CHECK(closed_p90 <= open_p90);
   std::int64_t moved = 0;

@@ -228,6 +228,12 @@ TEST_CASE("deform: errors name the offending seed or option", "[segment][deform]
   CHECK_THROWS_AS(deform(f.volume, {{2, f.seeds_lps_mm[0]}}, 1, o), InvalidInput);
   o.iteration.alpha = 0.0;
   CHECK_THROWS_WITH(deform(f.volume, seeds_of(f), 1, o), Catch::Contains("alpha"));
+  o.iteration.alpha = 0.5;
+  o.iteration.guard_freeze_after = -1;
+  CHECK_THROWS_WITH(deform(f.volume, seeds_of(f), 1, o), Catch::Contains("guard_freeze_after"));
+  o.iteration.guard_freeze_after = 3;
+  o.iteration.tangential_relaxation = 1.5;
+  CHECK_THROWS_WITH(deform(f.volume, seeds_of(f), 1, o), Catch::Contains("tangential_relaxation"));
 }
 
 TEST_CASE("deform: vertex normals of a quad-sphere point outward", "[segment][deform]") {
@@ -281,4 +287,36 @@ TEST_CASE("deform: feature ablation on the synthetic fixtures (prints)", "[defor
                 << r.history.back().labels.flipping << " " << describe(r.feature_models[0]) << "\n";
     }
   }
+}
+
+TEST_CASE("deform: vertices the guard keeps setting back for their own mesh freeze, reported mesh-intersecting",
+          "[segment][deform]") {
+  // One mesh per run (each fixture's first seed): it has no other mesh, so nothing may be static, and whatever the
+  // guard sets back is for a pair within the mesh. guard_freeze_after 1 freezes at the first set-back. Of these
+  // fixtures only vessels_cyst (the mesh closing around the cyst) has such pairs.
+  std::int64_t frozen_total = 0;
+  for (const std::string name : {"c_shape", "l_shape", "vessels_cyst", "protrusion"}) {
+    const test::SyntheticVolume f = smoothed(name);
+    DeformOptions o = test_options();
+    o.iteration.guard_freeze_after = 1;
+    InvariantChecker check;
+    const DeformResult r = run_checked(f, o, check, {{0, f.seeds_lps_mm.front()}});
+    CHECK(check.self_violations == 0);
+    std::int64_t frozen = 0, reverted = 0;
+    for (const IterationRecord& rec : r.history) {
+      frozen += rec.guard_frozen;
+      reverted += rec.guard_reverted;
+      CHECK(rec.labels.fixed == 0);
+    }
+    INFO(name << ": frozen " << frozen << ", reverted " << reverted);
+    CHECK(frozen <= reverted);
+    const auto& labels = r.meshes.front().labels;
+    CHECK(std::count(labels.begin(), labels.end(), VertexLabel::Static) == 0);
+    CHECK(std::count(labels.begin(), labels.end(), VertexLabel::MeshIntersecting) >= frozen);
+    frozen_total += frozen;
+    o.iteration.guard_freeze_after = 0;
+    for (const IterationRecord& rec : deform(f.volume, {{0, f.seeds_lps_mm.front()}}, 1, o).history)
+      CHECK(rec.guard_frozen == 0);
+  }
+  CHECK(frozen_total > 0);
 }

@@ -246,6 +246,54 @@ TEST_CASE("laplacian: constants map to zero, sphere coordinates point inwards", 
                   InvalidInput);
 }
 
+TEST_CASE("laplacian: tangential relaxation moves along the surface only", "[segment]") {
+  // A planar star: vertex 0 at (0.3, -0.2, 0.5) with its 4 neighbours around the origin in z = 0, normal +z. delta_0
+  // = (0, 0, 0) - v_0 = (-0.3, 0.2, -0.5); its tangential part (-0.3, 0.2, 0), half of it with lambda 0.5.
+  const std::vector<std::array<std::int32_t, 4>> star{
+      {1, 2, 3, 4}, {0, 2, 0, 4}, {0, 1, 0, 3}, {0, 2, 0, 4}, {0, 1, 0, 3}};
+  const std::vector<Vec3> pos{{0.3, -0.2, 0.5}, {1, 0, 0}, {0, 1, 0}, {-1, 0, 0}, {0, -1, 0}};
+  const std::vector<Vec3> up(5, Vec3{0, 0, 1});
+  const std::vector<Vec3> half = relax_tangentially(star, pos, up, 0.5);
+  CHECK(half[0][0] == Approx(0.15));
+  CHECK(half[0][1] == Approx(-0.1));
+  CHECK(half[0][2] == 0.5);
+  CHECK(relax_tangentially(star, pos, up, 0.0) == pos);
+  CHECK(relax_tangentially(star, pos, up, 1.0)[0] == Vec3{0, 0, 0.5});
+  // On a sphere whose vertices were slid toward the north pole (polar angle t -> t^1.5 / sqrt(pi)), every move is
+  // orthogonal to the normal and the tangential part of the Laplacian coordinates (the unevenness) shrinks.
+  const QuadSphere s = make_quad_sphere(12);
+  std::vector<Vec3> p, normals;
+  for (const Vec3& u : s.unit_positions) {
+    const double t = std::acos(std::clamp(u[2], -1.0, 1.0)), phi = std::atan2(u[1], u[0]);
+    const double t2 = std::pow(t, 1.5) / std::sqrt(std::numbers::pi);
+    normals.push_back({std::sin(t2) * std::cos(phi), std::sin(t2) * std::sin(phi), std::cos(t2)});
+    p.push_back(Vec3{5, -3, 2} + 20.0 * normals.back());
+  }
+  const std::vector<Vec3> r = relax_tangentially(s.neighbours, p, normals, 0.5);
+  for (std::size_t i = 0; i < p.size(); ++i) REQUIRE(std::abs(dot(r[i] - p[i], normals[i])) < 1e-12);
+  auto unevenness = [&](const std::vector<Vec3>& x) {
+    const std::vector<Vec3> d = laplacian_coordinates(s.neighbours, x);
+    double sum = 0;
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      const Vec3 n = (1.0 / norm(x[i] - Vec3{5, -3, 2})) * (x[i] - Vec3{5, -3, 2});  // the sphere's normal
+      sum += norm(d[i] - dot(d[i], n) * n);
+    }
+    return sum / static_cast<double>(x.size());
+  };
+  CHECK(unevenness(r) < unevenness(p));
+  // Repeated (normals from the centre), it evens the spacing out much further.
+  std::vector<Vec3> q = p;
+  for (int k = 0; k < 20; ++k) {
+    for (std::size_t i = 0; i < q.size(); ++i)
+      normals[i] = (1.0 / norm(q[i] - Vec3{5, -3, 2})) * (q[i] - Vec3{5, -3, 2});
+    q = relax_tangentially(s.neighbours, q, normals, 0.5);
+  }
+  INFO("unevenness " << unevenness(p) << " -> " << unevenness(r) << " -> " << unevenness(q));
+  CHECK(unevenness(q) < 0.5 * unevenness(p));
+  CHECK_THROWS_WITH(relax_tangentially(star, pos, up, 1.5), Catch::Contains("lambda"));
+  CHECK_THROWS_WITH(relax_tangentially(star, pos, std::vector<Vec3>(4), 0.5), Catch::Contains("normals"));
+}
+
 TEST_CASE("laplacian solve: all vertices constrained", "[segment]") {
   const QuadSphere s = make_quad_sphere(10);
   const auto n = s.unit_positions.size();

@@ -109,7 +109,7 @@ bool same(const IterationRecord& a, const IterationRecord& b) {
          same(a.p99_displacement_mm, b.p99_displacement_mm) && same(a.volume_ml, b.volume_ml) &&
          same(a.volume_change_rel, b.volume_change_rel) && same(a.labels, b.labels) &&
          a.border_hits == b.border_hits && a.newly_static == b.newly_static && a.guard_reverted == b.guard_reverted &&
-         a.guard_static == b.guard_static && a.contact_moved == b.contact_moved &&
+         a.guard_static == b.guard_static && a.contact_moved == b.contact_moved && a.guard_frozen == b.guard_frozen &&
          same(a.contact_gap_mm, b.contact_gap_mm) && a.guard_rounds == b.guard_rounds && same(a.wall_s, b.wall_s) &&
          same(a.mesh_steps_s, b.mesh_steps_s) && same(a.intermesh_s, b.intermesh_s) && same(a.guard_s, b.guard_s) &&
          same(a.search_cpu_s, b.search_cpu_s) && same(a.checks_cpu_s, b.checks_cpu_s) &&
