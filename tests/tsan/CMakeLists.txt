@@ -23,8 +23,9 @@ set(PSMESH_TSAN_SOURCES
   # pipeline: grids and volumes, progress, the console (a Progress sink), limits.
   pipeline/geometry.cpp pipeline/volume.cpp pipeline/progress.cpp pipeline/console.cpp pipeline/limits.cpp
   # segment: the deformation loop (*) and everything it calls; correspondence (*), self_intersection (*),
-  # intermesh (*), intersection_guard (*) and rasterize (*) run workers of their own.
+  # intermesh (*), intersection_guard (*), rasterize (*) and contact_closing (*) run workers of their own.
   stages/segment/quad_sphere.cpp stages/segment/laplacian.cpp stages/segment/features.cpp
+  stages/segment/contact_closing.cpp
   stages/segment/correspondence.cpp stages/segment/displacement.cpp stages/segment/self_intersection.cpp
   stages/segment/intermesh.cpp stages/segment/intersection_guard.cpp stages/segment/rasterize.cpp
   stages/segment/deform.cpp
