@@ -99,6 +99,27 @@ struct MeshRun {
   double search_s = 0.0, checks_s = 0.0, solve_s = 0.0;
 };
 
+//! Counts set-backs in a row: strikes[i] = its previous value + 1 for the vertices in `set_back`, 0 for all others.
+//! Every vertex not yet pinned whose strikes reach `after` is pinned at its position before the iteration: as a
+//! static contact vertex, or (frozen) as a mesh-intersecting one. Returns how many were pinned.
+std::int64_t pin_repeated(MeshRun& run, std::vector<std::int32_t>& strikes, const std::vector<std::int32_t>& set_back,
+                          int after, bool frozen) {
+  std::vector<std::int32_t> previous(strikes.size(), 0);
+  previous.swap(strikes);
+  std::int64_t pinned = 0;
+  for (const std::int32_t v : set_back) {
+    const auto i = static_cast<std::size_t>(v);
+    strikes[i] = previous[i] + 1;
+    if (run.is_static[i] || strikes[i] < after) continue;
+    run.is_static[i] = 1;
+    run.frozen[i] = frozen ? 1 : 0;
+    run.static_position[i] = run.positions[i];
+    run.labels[i] = frozen ? VertexLabel::MeshIntersecting : VertexLabel::Static;
+    ++pinned;
+  }
+  return pinned;
+}
+
 void validate_options(const DeformOptions& o) {
   const auto& it = o.iteration;
   if (!(it.alpha > 0.0 && it.alpha <= 1.0)) throw ConfigError("deform: alpha must be in (0, 1], got " +
@@ -533,39 +554,17 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
       rec.guard_reverted += gr.total_reverted;
       rec.guard_rounds = gr.rounds;
       if (runs.size() > 1 && options.iteration.guard_static_after > 0)
-        for (std::size_t m = 0; m < runs.size(); ++m) {
-          std::vector<std::int32_t>& strikes = runs[m].guard_strikes;
-          std::vector<std::int32_t> previous(strikes.size(), 0);
-          previous.swap(strikes);  // strikes = 0 except for the vertices set back for a contact now
-          for (const std::int32_t v : gr.reverted_between[m]) {
-            const auto i = static_cast<std::size_t>(v);
-            strikes[i] = previous[i] + 1;
-            if (runs[m].is_static[i] || strikes[i] < options.iteration.guard_static_after) continue;
-            runs[m].is_static[i] = 1;
-            runs[m].static_position[i] = runs[m].positions[i];
-            runs[m].labels[i] = VertexLabel::Static;
-            ++rec.guard_static;
-          }
-        }
+        for (std::size_t m = 0; m < runs.size(); ++m)
+          rec.guard_static += pin_repeated(runs[m], runs[m].guard_strikes, gr.reverted_between[m],
+                                           options.iteration.guard_static_after, false);
       // Frozen: set back for a pair within its own mesh (not for a contact) guard_freeze_after iterations in a row.
       if (options.iteration.guard_freeze_after > 0)
         for (std::size_t m = 0; m < runs.size(); ++m) {
           std::vector<std::int32_t> own;
           std::set_difference(gr.reverted[m].begin(), gr.reverted[m].end(), gr.reverted_between[m].begin(),
                               gr.reverted_between[m].end(), std::back_inserter(own));
-          std::vector<std::int32_t>& strikes = runs[m].self_strikes;
-          std::vector<std::int32_t> previous(strikes.size(), 0);
-          previous.swap(strikes);
-          for (const std::int32_t v : own) {
-            const auto i = static_cast<std::size_t>(v);
-            strikes[i] = previous[i] + 1;
-            if (runs[m].is_static[i] || strikes[i] < options.iteration.guard_freeze_after) continue;
-            runs[m].is_static[i] = 1;
-            runs[m].frozen[i] = 1;
-            runs[m].static_position[i] = runs[m].positions[i];
-            runs[m].labels[i] = VertexLabel::MeshIntersecting;
-            ++rec.guard_frozen;
-          }
+          rec.guard_frozen +=
+              pin_repeated(runs[m], runs[m].self_strikes, own, options.iteration.guard_freeze_after, true);
         }
       for (std::size_t m = 0; m < runs.size(); ++m) runs[m].next = std::move(after[m]);
     }
