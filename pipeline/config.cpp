@@ -54,6 +54,7 @@ std::vector<ParamGroup> Config::groups() {
       {"segment.schedule", "search length schedule", segment.deform.schedule.params()},
       {"segment.flip", "eq. 3.2 flip test", segment.deform.flip.params()},
       {"segment.self_intersection", "global self-intersection avoidance", segment.deform.self_intersection.params()},
+      {"segment.laplacian", "least-squares Laplacian deformation (step 5)", segment.deform.laplacian.params()},
       {"segment.iteration", "time step, convergence, inter-mesh test, threads", segment.deform.iteration.params()},
       {"assemble", "one watertight surface per organ: stitching, seam relaxation, union fallback", assemble.params()},
       {"tetrahedralize", "TetGen volumetric meshes: quality bounds, size, multi-organ mode", tetrahedralize.params()},

@@ -166,14 +166,19 @@ struct DeformOptions {
   SearchScheduleOptions schedule;
   FlipOptions flip;
   SelfIntersectionOptions self_intersection{.marking = IntersectionMarking::BallOwner};
-  LaplacianOptions laplacian;
+  //! psmesh decision: constraint_weight 0.5 rather than the thesis's 1 (LaplacianOptions' own default), so the
+  //! Laplacian prior keeps more of the mesh's shape against the targets of one iteration. Segment Dice of the four MR
+  //! livers (with guard_freeze_after 3): 0.755 / 0.813 / 0.706 / 0.665 at 1, 0.786 / 0.824 / 0.743 / 0.646 at 0.7,
+  //! 0.793 / 0.827 / 0.762 / 0.668 at 0.5 (mean 0.735 -> 0.763), 0.25 worse (MR03 0.664, MR05 0.604); CT 0.884 ->
+  //! 0.883, phantom 0.940 at each.
+  LaplacianOptions laplacian{.constraint_weight = 0.5};
   IterationOptions iteration;
 };
 
 //! Which feature predicates the segment stage uses. Auto picks the modality's documented default (one for CT, one for
 //! MR: see feature_options_for in segment_stage.h); Thesis is the min/max window alone and also turns off the two
 //! search additions (search.skip_bright_mm = 0, search.persist_voxels = 0, search.edge_refine_voxels = 0, search.step_edge_sigmas = 0,
-//! iteration.inflate_solitary = false) and converges on the mean vertex displacement (iteration.convergence = mean) as
+//! iteration.inflate_solitary = false, the contact closing, freezing and tangential relaxation, laplacian.constraint_weight = 1) and converges on the mean vertex displacement (iteration.convergence = mean) as
 //! the thesis does; Custom uses segment.features.*
 //! exactly as configured.
 enum class FeatureProfile { Auto, Thesis, Custom };

@@ -48,6 +48,7 @@
 #include <vector>
 
 #include "pipeline/geometry.h"
+#include "pipeline/params.h"
 
 namespace psm {
 
@@ -100,6 +101,20 @@ struct LaplacianOptions {
   //! cg_warm: deflate (add the aggregation coarse space) when some vertex lies at least this many mesh edges (hops)
   //! from every constrained vertex; >= 0 (0 = always, a huge value = never).
   int cg_deflation_hops = 4;
+
+  std::vector<Param> params() {
+    return {real("constraint_weight", constraint_weight, 1e-3, 1e3, "",
+                 "weight of each positional constraint row against the Laplacian rows (1 = the thesis)"),
+            choice("method", method,
+                   {{LaplacianMethod::cg_warm, "cg_warm"},
+                    {LaplacianMethod::direct_ldlt, "direct_ldlt"},
+                    {LaplacianMethod::direct_cholmod, "direct_cholmod"}},
+                   "solver: warm-started conjugate gradients (direct LDLT fallback), or a direct factorisation"),
+            real("cg_tolerance_mm", cg_tolerance_mm, 1e-9, 1.0, "mm", "cg_warm: estimated error per coordinate"),
+            integer("cg_max_iterations", cg_max_iterations, 0, 100000, "", "cg_warm: iterations before the fallback"),
+            integer("cg_deflation_hops", cg_deflation_hops, 0, 1000000, "edges",
+                    "cg_warm: deflate when some vertex is this far from every constraint")};
+  }
 };
 
 //! A positional constraint: vertex `vertex` should move to `target_lps_mm`.
