@@ -10,6 +10,7 @@
 #include "pipeline/errors.h"
 #include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
+#include "stages/assemble/snap_to_parts.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
 #include "stages/assemble/union_fallback.h"
@@ -290,6 +291,22 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     if (!c.ok()) {
       note("mask-surface", label + c.problems());
       return false;
+    }
+    if (options.mask_snap_reach_voxels > 0.0) {
+      const SnapResult snap = snap_to_parts(ms.surface, meshes,
+                                            {.reach_mm = options.mask_snap_reach_voxels * options.voxel_mm,
+                                             .max_step_mm = 0.25 * options.voxel_mm,
+                                             .min_angle_deg = options.mask_snap_min_angle_deg,
+                                             .iterations = static_cast<int>(std::ceil(
+                                                 options.mask_snap_reach_voxels / 0.25))});
+      SurfaceMesh snapped{ms.surface.organ, snap.positions, ms.surface.triangles};
+      if (const SurfaceCheck cs = check_surface(snapped); cs.ok()) {
+        ms.surface = std::move(snapped);
+        r.snapped_vertices = snap.snapped_vertices;
+        r.snap_max_move_mm = snap.max_move_mm;
+      } else {
+        note("mask-surface", label + "snapped onto the partial meshes: " + cs.problems() + " (kept unsnapped)");
+      }
     }
     r.surface = std::move(ms.surface);
     r.seam_vertices.clear();

@@ -37,6 +37,8 @@ struct AssembleResult {
   std::int64_t stitched_triangles = 0;   //!< stitch: band and hole-fill triangles
   std::vector<std::int32_t> seam_vertices;  //!< into surface: stitch: loop vertices; union: corefinement vertices
   double mask_closing_voxels = 0.0;      //!< mask-surface: the closing radius that gave a valid surface
+  std::int64_t snapped_vertices = 0;     //!< mask-surface: vertices pulled onto a partial mesh (snap_to_parts)
+  double snap_max_move_mm = 0.0;         //!< mask-surface: largest pull
   int smoothing_iterations = 0;          //!< stitch: seam relaxation iterations kept
   double smoothing_max_move_mm = 0.0;
   DihedralStats dihedral;                //!< seam vs rest, on the final surface

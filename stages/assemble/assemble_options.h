@@ -60,6 +60,11 @@ struct AssembleOptions {
   double mask_voxel_rel = 0.5;
   double mask_seam_gap_voxels = 3.0;
   double mask_closing_voxels = 1.5;
+  //! Mask fallback (snap_to_parts.h): the reconstructed surface is pulled back onto the partial meshes' free faces
+  //! within this reach (work voxels), a quarter voxel per iteration, keeping every triangle angle above
+  //! mask_snap_min_angle_deg (or where it was); 0 = off.
+  double mask_snap_reach_voxels = 0.0;
+  double mask_snap_min_angle_deg = 10.0;
   //! The work volume's voxel (mm), set by the assemble stage from the segment stage's grid (not a user parameter).
   double voxel_mm = 1.0;
 
@@ -90,7 +95,11 @@ struct AssembleOptions {
             real("mask_seam_gap_voxels", mask_seam_gap_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: gaps up to this wide between two meshes are filled"),
             real("mask_closing_voxels", mask_closing_voxels, 0.0, 100.0, "voxels",
-                 "mask fallback: morphological closing radius (removes thin tunnels)")};
+                 "mask fallback: morphological closing radius (removes thin tunnels)"),
+            real("mask_snap_reach_voxels", mask_snap_reach_voxels, 0.0, 100.0, "voxels",
+                 "mask fallback: pull the surface back onto the partial meshes within this reach; 0 = off"),
+            real("mask_snap_min_angle_deg", mask_snap_min_angle_deg, 0.0, 59.0, "deg",
+                 "mask fallback: pulls that make a triangle angle smaller than this are set back")};
   }
 };
 

@@ -79,6 +79,8 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
                       {"path", assemble_path_name(r.path)},
                       {"fallback_reason", r.fallback_reason},
                       {"mask_closing_voxels", r.mask_closing_voxels},
+                      {"mask_snapped_vertices", r.snapped_vertices},
+                      {"mask_snap_max_move_mm", r.snap_max_move_mm},
                       {"spheres", parts.size()},
                       {"static_vertices", r.static_vertices},
                       {"loops", r.loops},
