@@ -130,6 +130,8 @@ void validate_options(const DeformOptions& o) {
     throw ConfigError("deform: convergence_volume_rel must be >= 0, got " + std::to_string(it.convergence_volume_rel));
   if (it.guard_freeze_after < 0)
     throw ConfigError("deform: guard_freeze_after must be >= 0, got " + std::to_string(it.guard_freeze_after));
+  if (!(it.laplacian_damping >= 0.0 && it.laplacian_damping <= 1.0))
+    throw ConfigError("deform: laplacian_damping must be in [0, 1], got " + std::to_string(it.laplacian_damping));
   if (!(it.tangential_relaxation >= 0.0 && it.tangential_relaxation <= 1.0))
     throw ConfigError("deform: tangential_relaxation must be in [0, 1], got " +
                       std::to_string(it.tangential_relaxation));
@@ -249,6 +251,8 @@ void step_mesh(const QuadSphere& sphere, const Volume& volume, const FeatureMode
 
   // 5. Laplacian least squares; 6. time step
   std::vector<Vec3> delta = laplacian_coordinates(sphere.neighbours, run.positions);
+  if (const double k = opt.iteration.laplacian_damping; k > 0.0)
+    for (Vec3& d : delta) d = (1.0 - k) * d;
   zero_mesh_intersecting_deltas(state, delta);
   std::vector<Constraint> constraints;
   for (std::size_t i = 0; i < n; ++i)

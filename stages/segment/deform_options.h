@@ -98,6 +98,13 @@ struct IterationOptions {
   //! triple junction's facing arcs end 4.0-4.8 mm apart and it falls back to the union, and with the contact rims kept
   //! out of the relaxation it stitches but 1.54-1.60 mm (> 1 voxel) from its parts, 4 spheres +1.07 % in volume.
   double tangential_relaxation = 0.0;
+  //! psmesh addition: the Laplacian rows of step 5 aim at (1 - laplacian_damping) times the current Laplacian
+  //! coordinates instead of the coordinates themselves, so folds and wrinkles flatten a little every iteration (a
+  //! membrane pull) rather than being preserved. 0 = the thesis. Segment Dice of the four MR livers (with
+  //! constraint_weight 0.5, guard_freeze_after 3): 0.793 / 0.827 / 0.762 / 0.668 (mean 0.763) at 0, 0.769 at 0.1,
+  //! 0.814 / 0.842 / 0.770 / 0.688 (0.779, ASSD better on all four) at 0.3, 0.773 / 0.780 / 0.778 at 0.5 / 0.75 / 1;
+  //! CT 0.883-0.886, phantom 0.939-0.941 throughout.
+  double laplacian_damping = 0.3;
   //! psmesh addition (stages/segment/contact_closing.h): static vertices freeze up to a step limit short of the mesh
   //! they met (a median 1.8-2.8 mm, up to 25 mm, on the real livers) and the assemble stage has to bridge that.
   //! Each iteration every static vertex moves toward the nearest point of the organ's other meshes by a quarter of the
@@ -144,6 +151,8 @@ struct IterationOptions {
                     "frozen (mesh-intersecting); 0 = never"),
             real("tangential_relaxation", tangential_relaxation, 0.0, 1.0, "",
                  "share of the tangential offset to the neighbours' mean each free vertex moves per iteration"),
+            real("laplacian_damping", laplacian_damping, 0.0, 1.0, "",
+                 "share of the current Laplacian coordinates the deformation lets go of per iteration (0 = thesis)"),
             flag("contact_closing", contact_closing,
                  "static contact vertices move toward the other meshes of their organ until the gap is closed"),
             real("contact_gap_voxels", contact_gap_voxels, 0.0, 100.0, "voxels", "contact closing: gap left"),
@@ -178,7 +187,7 @@ struct DeformOptions {
 //! Which feature predicates the segment stage uses. Auto picks the modality's documented default (one for CT, one for
 //! MR: see feature_options_for in segment_stage.h); Thesis is the min/max window alone and also turns off the two
 //! search additions (search.skip_bright_mm = 0, search.persist_voxels = 0, search.edge_refine_voxels = 0, search.step_edge_sigmas = 0,
-//! iteration.inflate_solitary = false, the contact closing, freezing and tangential relaxation, laplacian.constraint_weight = 1) and converges on the mean vertex displacement (iteration.convergence = mean) as
+//! iteration.inflate_solitary = false, the contact closing, freezing, tangential relaxation and Laplacian damping, laplacian.constraint_weight = 1) and converges on the mean vertex displacement (iteration.convergence = mean) as
 //! the thesis does; Custom uses segment.features.*
 //! exactly as configured.
 enum class FeatureProfile { Auto, Thesis, Custom };

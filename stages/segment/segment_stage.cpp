@@ -165,6 +165,7 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
     options.iteration.contact_closing = false;
     options.iteration.guard_freeze_after = 0;
     options.iteration.tangential_relaxation = 0.0;
+    options.iteration.laplacian_damping = 0.0;
     options.laplacian.constraint_weight = 1.0;
     options.iteration.convergence = ConvergenceMeasure::Mean;
   }

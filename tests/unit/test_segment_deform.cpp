@@ -13,6 +13,7 @@
 #include "stages/evaluate/metrics.h"
 #include "stages/preprocess/preprocess.h"
 #include "stages/segment/deform.h"
+#include "stages/segment/laplacian.h"
 #include "stages/segment/rasterize.h"
 #include "stages/segment/segment_stage.h"
 #include "support/cgal_oracle.h"
@@ -234,6 +235,33 @@ TEST_CASE("deform: errors name the offending seed or option", "[segment][deform]
   o.iteration.guard_freeze_after = 3;
   o.iteration.tangential_relaxation = 1.5;
   CHECK_THROWS_WITH(deform(f.volume, seeds_of(f), 1, o), Catch::Contains("tangential_relaxation"));
+  o.iteration.tangential_relaxation = 0.0;
+  o.iteration.laplacian_damping = -0.1;
+  CHECK_THROWS_WITH(deform(f.volume, seeds_of(f), 1, o), Catch::Contains("laplacian_damping"));
+}
+
+TEST_CASE("deform: Laplacian damping lets the meshes smooth out, intersection-free", "[segment][deform]") {
+  // The Laplacian rows aim at (1 - damping) times the current coordinates, so what the prior keeps of the mesh's
+  // wrinkles fades: the final meshes' Laplacian energy sum |delta_i|^2 falls, on one seed per fixture, and every
+  // iteration stays free of intersections (CGAL oracle).
+  for (const std::string name : {"l_shape", "vessels_cyst", "protrusion"}) {
+    const test::SyntheticVolume f = smoothed(name);
+    auto energy = [&](double damping) {
+      DeformOptions o = test_options();
+      o.iteration.laplacian_damping = damping;
+      InvariantChecker check;
+      const DeformResult r = run_checked(f, o, check, {{0, f.seeds_lps_mm.front()}});
+      CHECK(check.self_violations == 0);
+      double e = 0.0;
+      for (const Vec3& d : laplacian_coordinates(r.sphere.neighbours, r.meshes.front().positions_lps_mm))
+        e += dot(d, d);
+      return e;
+    };
+    const double kept = energy(0.0), damped = energy(0.5);
+    std::cout << "deform " << name << ": Laplacian energy " << kept << " mm^2 undamped, " << damped
+              << " with damping 0.5\n";
+    CHECK(damped < kept);
+  }
 }
 
 TEST_CASE("deform: vertex normals of a quad-sphere point outward", "[segment][deform]") {
