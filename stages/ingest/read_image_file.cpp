@@ -5,6 +5,9 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cctype>
+#include <climits>
+#include <cstdio>
 #include <type_traits>
 #include <cmath>
 #include <cstring>
@@ -204,14 +207,22 @@ void check_nifti_geometry(const std::filesystem::path& file, const std::filesyst
 }
 
 //! MetaIO reads NDims as a double and then loops that many times per array field: "NDims = 1e308" hangs it. NDims
-//! (and ElementNumberOfChannels) must be whole numbers in [1, 16] before MetaIO reads the header.
+//! (and ElementNumberOfChannels) must be whole numbers in [1, 16] before MetaIO reads the header. MetaIO also copies
+//! a field name it does not know into a 255-byte buffer (strcpy: a longer one aborts the process), so field names
+//! (the text of a header line before its '=', or the whole line without one) must be shorter.
 void check_metaimage_header(const std::filesystem::path& file, const std::filesystem::path& shown) {
   const std::string ext = lower_extension(shown);
   if (ext != ".mha" && ext != ".mhd") return;
   std::ifstream in(file, std::ios::binary);
   std::string line;
+  constexpr std::size_t kMaxFieldName = 250;
   for (int n = 0; n < 1000 && std::getline(in, line); ++n) {
     const auto eq = line.find('=');
+    const std::size_t name_length = eq == std::string::npos ? line.size() : eq;
+    if (name_length >= kMaxFieldName)
+      throw InvalidExam("exam " + shown.string() + " has a MetaImage header line " + std::to_string(n + 1) +
+                        " whose field name is " + std::to_string(name_length) + " characters long (at most " +
+                        std::to_string(kMaxFieldName - 1) + ")");
     if (eq == std::string::npos) continue;
     std::string key = line.substr(0, eq);
     key.erase(key.find_last_not_of(" \t\r") + 1);
@@ -368,13 +379,19 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
       t.erase(t.find_last_not_of(" \t\r") + 1);
     };
     trim(key), trim(value);
-    if (key == "CompressedData") compressed = value == "True" || value == "true";
+    // MetaIO takes any value starting with T, t or 1 for true.
+    if (key == "CompressedData") compressed = !value.empty() && (value[0] == 'T' || value[0] == 't' || value[0] == '1');
     if (key == "CompressedDataSize") compressed_size = std::strtoull(value.c_str(), nullptr, 10);
     if (key == "ElementDataFile") {
       data_file = value;
       break;  // the header ends with ElementDataFile
     }
   }
+  // MetaIO keeps the name as a C string: a control character (a NUL cuts it to the folder's own name) names
+  // something else than the header says.
+  for (const char c : data_file)
+    if (static_cast<unsigned char>(c) < 0x20 && c != '\t')
+      throw IoError("exam " + shown.string() + " has a control character in its ElementDataFile name");
   std::error_code ec;
   std::uint64_t have = 0;
   if (data_file == "LOCAL") {
@@ -385,9 +402,14 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
     const auto raw = shown.parent_path() / data_file;
     if (!std::filesystem::exists(raw, ec))
       throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " does not exist");
+    // A folder (or anything but a file) has no size: MetaIO would take its "length" and allocate that much.
+    if (!std::filesystem::is_regular_file(raw, ec))
+      throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " is not a regular file");
     have = std::filesystem::file_size(raw, ec);
+    if (ec) throw IoError("exam data file " + raw.string() + " cannot be read: " + ec.message());
   } else if (data_file != "LIST" && data_file.rfind("LIST ", 0) != 0 && !data_file.empty()) {
-    // A file pattern "name%03d.raw min max [step]": MetaIO divides by the step (SIGFPE on 0), so check its form.
+    // A file pattern "name%03d.raw min max step": MetaIO divides by the step (SIGFPE on 0, and on a missing one),
+    // formats the name with sprintf (one integer conversion, nothing else) and reads every file it names.
     std::istringstream words(data_file);
     std::vector<std::string> w;
     for (std::string t; words >> t;) w.push_back(t);
@@ -396,15 +418,42 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
       v = std::strtol(t.c_str(), &end, 10);
       return !t.empty() && *end == '\0';
     };
-    long lo = 0, hi = 0, step = 1;
-    if (w.size() < 3 || w.size() > 4 || !integer(w[1], lo) || !integer(w[2], hi) ||
-        (w.size() == 4 && !integer(w[3], step)) || step == 0 || (hi - lo) / step < 0 || (hi - lo) / step > 100000)
+    auto one_integer_conversion = [](const std::string& name) {
+      const auto pct = name.find('%');
+      if (pct == std::string::npos || name.find('%', pct + 1) != std::string::npos) return false;
+      std::size_t q = pct + 1;
+      while (q < name.size() && q - pct <= 3 && std::isdigit(static_cast<unsigned char>(name[q]))) ++q;
+      return q < name.size() && (name[q] == 'd' || name[q] == 'i');
+    };
+    long lo = 0, hi = 0, step = 0;
+    if (w.size() != 4 || !one_integer_conversion(w[0]) || !integer(w[1], lo) || !integer(w[2], hi) ||
+        !integer(w[3], step) || step == 0 || std::abs(lo) > INT_MAX / 2 || std::abs(hi) > INT_MAX / 2 ||
+        std::abs(step) > INT_MAX / 2 || (hi - lo) / step < 0 || (hi - lo) / step > 100000)
       throw IoError("exam " + shown.string() + " has a malformed ElementDataFile pattern '" + data_file.substr(0, 100) +
-                    "' (expected: name%d.raw first last [step], step not 0)");
-    return;  // the files of the pattern: left to MetaIO
+                    "' (expected: name%d.raw first last step, step not 0)");
+    const auto pct = w[0].find('%');
+    const auto conv = w[0].find_first_of("di", pct);
+    const std::string flags = w[0].substr(pct + 1, conv - pct - 1);  // digits: a width, with a leading 0 zero-padded
+    const int width = flags.empty() ? 0 : std::stoi(flags);
+    for (long i = lo; step > 0 ? i <= hi : i >= hi; i += step) {
+      char number[32];
+      std::snprintf(number, sizeof number, !flags.empty() && flags[0] == '0' ? "%0*d" : "%*d", width,
+                    static_cast<int>(i));
+      const auto raw = shown.parent_path() / (w[0].substr(0, pct) + number + w[0].substr(conv + 1));
+      if (!std::filesystem::is_regular_file(raw, ec))
+        throw IoError("exam data file " + raw.string() + " named by the pattern of " + shown.string() +
+                      " does not exist or is not a regular file");
+      have += std::filesystem::file_size(raw, ec);
+      if (ec) throw IoError("exam data file " + raw.string() + " cannot be read: " + ec.message());
+    }
   } else {
     return;  // slice lists: left to MetaIO
   }
+  // Without CompressedDataSize MetaIO takes the rest of the stream as the compressed data, and a stream it has read
+  // past its end reports a length of -1: a 2^63-byte buffer.
+  if (compressed && compressed_size == 0)
+    throw IoError("exam " + shown.string() +
+                  " has CompressedData = True but no CompressedDataSize (needed to check the data's length)");
   const std::uint64_t need = compressed ? compressed_size : io->GetImageSizeInBytes();
   if (have < need)
     throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +

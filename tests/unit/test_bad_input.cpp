@@ -97,6 +97,20 @@ TEST_CASE("bad input: truncated exam file", "[bad-input]") {
   }
 }
 
+TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or holds a control character",
+          "[bad-input]") {
+  const auto& f = fixture();
+  const std::string header = mha_header("3", "4 3 2", "1 1 1");
+  const std::string head = header.substr(0, header.find("ElementDataFile"));
+  fs::create_directories(f.dir / "voxels.raw");  // a folder with a file's name
+  write_text(f.dir / "folder.mhd", head + "ElementDataFile = voxels.raw\n");
+  expect_failure({(f.dir / "folder.mhd").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
+                 "voxels.raw named by " + (f.dir / "folder.mhd").string() + " is not a regular file");
+  write_text(f.dir / "nul.mha", head + std::string("ElementDataFile = \0\0LOCAL\n", 26) + std::string(48, '\0'));
+  expect_failure({(f.dir / "nul.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
+                 "has a control character in its ElementDataFile name");
+}
+
 TEST_CASE("bad input: unreadable exam file", "[bad-input]") {
   const auto& f = fixture();
   if (::geteuid() == 0) {

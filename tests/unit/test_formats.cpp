@@ -90,3 +90,44 @@ TEST_CASE("NIfTI scl_slope / scl_inter are applied (stored int16 -> real values)
   const Exam e = read_exam(dir / "r.nii", {});
   for (std::size_t i = 0; i < v.voxels.size(); ++i) REQUIRE(e.image.voxels[i] == 2.0f * v.voxels[i] - 1024.0f);
 }
+
+TEST_CASE("MetaImage with one data file per slice (ElementDataFile pattern) is read, a missing slice is refused",
+          "[formats]") {
+  const auto dir = test::fresh_dir("formats_pattern");
+  const std::string header = "ObjectType = Image\nNDims = 3\nDimSize = 3 2 4\nElementType = MET_SHORT\n"
+                             "ElementSpacing = 1 1 2\nElementByteOrderMSB = False\n";
+  for (int k = 0; k < 4; ++k) {
+    char name[32];
+    std::snprintf(name, sizeof name, "slice%03d.raw", 10 + 2 * k);
+    std::ofstream raw(dir / name, std::ios::binary);
+    for (int v = 0; v < 6; ++v) {
+      const auto value = static_cast<std::int16_t>(100 * k + v);
+      raw.write(reinterpret_cast<const char*>(&value), 2);
+    }
+  }
+  std::ofstream(dir / "p.mhd") << header << "ElementDataFile = slice%03d.raw 10 16 2\n";
+  const Exam e = read_exam(dir / "p.mhd", IngestOptions{});
+  REQUIRE(e.image.grid.size == Index3{3, 2, 4});
+  for (int k = 0; k < 4; ++k)
+    for (int v = 0; v < 6; ++v) CHECK(e.image.at(v % 3, v / 3, k) == static_cast<float>(100 * k + v));
+
+  std::filesystem::remove(dir / "slice014.raw");
+  try {
+    (void)read_exam(dir / "p.mhd", IngestOptions{});
+    FAIL("a missing slice file was read");
+  } catch (const IoError& err) {
+    CHECK_THAT(err.what(), Catch::Contains("slice014.raw named by the pattern of") &&
+                               Catch::Contains("does not exist or is not a regular file"));
+  }
+  // Without the step MetaIO divides by zero; with two conversions it would read garbage through sprintf.
+  for (const std::string pattern : {"slice%03d.raw 10 16", "slice%03d%d.raw 10 16 2", "slice%s.raw 10 16 2"}) {
+    INFO(pattern);
+    std::ofstream(dir / "bad.mhd") << header << "ElementDataFile = " << pattern << "\n";
+    try {
+      (void)read_exam(dir / "bad.mhd", IngestOptions{});
+      FAIL("a malformed pattern was read");
+    } catch (const IoError& err) {
+      CHECK_THAT(err.what(), Catch::Contains("malformed ElementDataFile pattern"));
+    }
+  }
+}

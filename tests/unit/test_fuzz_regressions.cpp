@@ -196,6 +196,18 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
         {"metaio_hang_ndims_1e308.mha", {psm::ExitCode::InvalidExam, "has NDims = '1e308 3' (expected a whole number"}},
         {"ubsan_voxel_count_overflow.mha",
          {psm::ExitCode::InvalidExam, "header announces 2147483648 x 2147483648 x 2147483648 voxels"}},
+        // "ElementDataFile = \0\0LOCAL" named the folder itself (the NUL cuts the name): its "size" passed the length
+        // check and MetaIO asked for a 2^63-byte buffer (ASan allocation-size-too-big)
+        {"asan_alloc_nul_data_file_name.mha",
+         {psm::ExitCode::InputUnreadable, "has a control character in its ElementDataFile name"}},
+        // a 273-character field name: MetaIO strcpy()s unknown field names into a 255-byte buffer (fortify abort)
+        {"metaio_abort_long_field_name.mha",
+         {psm::ExitCode::InvalidExam, "header line 3 whose field name is 273 characters long"}},
+        // CompressedData = True without CompressedDataSize: MetaIO took the stream's length, -1, as the data's size
+        {"asan_alloc_compressed_without_size.mha",
+         {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
+        // a pattern without its step ("LIS% 2  2"): MetaIO divided by zero (SIGFPE)
+        {"metaio_fpe_pattern_without_step.mha", {psm::ExitCode::InputUnreadable, "malformed ElementDataFile pattern 'LIS%"}},
     };
     const auto n = replay("exam_mha", expected, [&](const std::string& bytes, const fs::path& dir) {
       read(psm::fuzz::mha_input(dir, bytes));
