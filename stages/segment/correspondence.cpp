@@ -200,10 +200,16 @@ double measure_step_noise(const FeatureModel& model, const Volume& volume, const
   return (pct(0.75) - pct(0.25)) / 1.349;
 }
 
+double edge_voxel_mm(const Grid& work_grid, const Vec3& unit_dir, const CorrespondenceOptions& options) {
+  double sum = 0.0;
+  for (const Vec3& axis : options.acquisition_axes_mm) sum += dot(axis, unit_dir) * dot(axis, unit_dir);
+  return std::max(work_grid.min_spacing_mm(), std::sqrt(sum));
+}
+
 Vec3 refine_edge(const FeatureModel& model, const Volume& volume, const Vec3& inside_lps, const Vec3& unit_dir,
                  const CorrespondenceOptions& options) {
   const Grid& g = volume.grid;
-  const double range_mm = options.edge_refine_voxels * g.min_spacing_mm();
+  const double range_mm = options.edge_refine_voxels * edge_voxel_mm(g, unit_dir, options);
   if (!(range_mm > 0.0)) return inside_lps;
   const Vec3 o = g.lps_to_index(inside_lps);
   const Vec3 d = g.lps_to_index(inside_lps + unit_dir) - o;
@@ -221,6 +227,8 @@ Vec3 refine_edge(const FeatureModel& model, const Volume& volume, const Vec3& in
     if (std::abs(profile[static_cast<std::size_t>(s)] - in) > std::abs(out - in)) out = profile[static_cast<std::size_t>(s)];
   }
   if (valid < 1 || out == in) return inside_lps;
+  // Something brighter than the organ within reach (edge_refine_bright off): the hit stays at the window exit.
+  if (!options.edge_refine_bright && out > organ_intensity_range(model).hi) return inside_lps;
   const double half = 0.5 * (in + out);
   const double side = in - half;  // the organ side of the half level has (value - half) * side > 0
   for (long s = 0; s <= valid; ++s) {

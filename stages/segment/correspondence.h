@@ -32,10 +32,17 @@ struct RayHit {
 RayHit search_along_normal(const FeatureModel& model, const Volume& volume, const Vec3& origin_lps,
                            const Vec3& unit_normal, double max_length_mm, const CorrespondenceOptions& options);
 
+//! One voxel's length along `unit_dir` for edge localisation: sqrt(sum_i (acquisition_axes_mm[i] . unit_dir)^2), at
+//! least the work grid's smallest spacing (that spacing alone when the axes are zero). See
+//! CorrespondenceOptions::acquisition_axes_mm.
+double edge_voxel_mm(const Grid& work_grid, const Vec3& unit_dir, const CorrespondenceOptions& options);
+
 //! Edge localisation (CorrespondenceOptions::edge_refine_voxels): from `inside_lps` (a point on the organ side of a
-//! window exit) along `unit_dir`, the profile is sampled up to R = edge_refine_voxels * smallest spacing; with I_in the
+//! window exit) along `unit_dir`, the profile is sampled up to R = edge_refine_voxels * edge_voxel_mm; with I_in the
 //! organ's mean intensity (organ_reference_intensity) and I_out the sample farthest from it, the result is the first
 //! point where the profile crosses (I_in + I_out) / 2, bisected; `inside_lps` itself when there is no crossing or R = 0.
+//! Unless edge_refine_bright, a profile whose I_out lies above the organ's intensity range (organ_intensity_range)
+//! is not refined either: the hit stays at `inside_lps`.
 Vec3 refine_edge(const FeatureModel& model, const Volume& volume, const Vec3& inside_lps, const Vec3& unit_dir,
                  const CorrespondenceOptions& options);
 

@@ -95,6 +95,18 @@ struct CorrespondenceOptions {
   //! hit moves on along the ray to where the profile crosses half-way between the organ's mean intensity and the
   //! most different value within edge_refine_voxels beyond the hit (see refine_edge). 0 = off (the thesis).
   double edge_refine_voxels = 2.0;
+  //! Whether the edge refinement also moves on toward a neighbour brighter than the organ's upper bound (bone,
+  //! contrast-filled vessels, fluid). Off: when the sample farthest from the organ's mean within the range is above
+  //! that bound, the hit stays at the window exit, because a thin layer between the organ and the bright structure
+  //! (body-wall muscle on a rib) puts the half-way crossing inside the layer, or beyond it.
+  bool edge_refine_bright = false;
+  //! The voxel of the acquisition (the exam before resampling to the work grid) as three LPS axis vectors, each the
+  //! unit axis times its spacing (direction column x spacing_mm). With them the edge_refine_voxels range along a unit
+  //! direction n is counted in acquisition voxels, sqrt(sum_i (axis_i . n)^2): an edge blurred over a 2.5 mm slice
+  //! is refined over 2.5 mm steps along the slice normal, 0.9 mm ones in-plane; never less than the work grid's
+  //! smallest spacing. All zero (the default of a bare CorrespondenceOptions) = the work grid's smallest spacing in
+  //! every direction. Set by the segment stage from the exam's grid, so it is no parameter.
+  std::array<Vec3, 3> acquisition_axes_mm{};
   double resume_mm = 3.0;
   //! psmesh addition: edge evidence along the ray for boundaries the intensity window cannot see (a neighbour whose
   //! intensity differs from the organ's by a few noise levels, e.g. liver against body-wall muscle). At every
@@ -118,6 +130,8 @@ struct CorrespondenceOptions {
                  "a feature must persist this far along the ray to stop it (speckle is passed); 0 = off"),
             real("edge_refine_voxels", edge_refine_voxels, 0.0, 20.0, "voxels",
                  "move hits to the half-way crossing of the edge profile within this far; 0 = off"),
+            flag("edge_refine_bright", edge_refine_bright,
+                 "edge refinement also moves toward neighbours brighter than the organ's window"),
             real("resume_mm", resume_mm, 0.0, 1000.0, "mm",
                  "non-feature length needed after a bright run for the ray to pass it"),
             real("step_edge_sigmas", step_edge_sigmas, 0.0, 100.0, "",

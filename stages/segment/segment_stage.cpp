@@ -156,6 +156,9 @@ void SegmentStage::run(PipelineData& data, StageContext& ctx) const {
   const Exam& exam = *data.exam;
   DeformOptions options = data.config.segment.deform;
   options.features = feature_options_for(data.config.segment.profile, exam.info.modality, options.features);
+  for (int a = 0; a < 3; ++a)  // the exam's voxel, for edge localisation across thick slices
+    for (int c = 0; c < 3; ++c)
+      options.search.acquisition_axes_mm[a][c] = exam.image.grid.direction[c][a] * exam.image.grid.spacing_mm[a];
   if (data.config.segment.profile == FeatureProfile::Thesis) {
     options.search.skip_bright_mm = 0.0;
     options.search.persist_voxels = 0.0;

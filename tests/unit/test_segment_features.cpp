@@ -379,6 +379,63 @@ TEST_CASE("search additions: edge refinement, speckle persistence, bright-run sk
   CHECK(hit_x(scene(false, true), skip) < 8.5);
 }
 
+TEST_CASE("edge refinement: counted in acquisition voxels along the ray, and not toward a brighter neighbour",
+          "[segment]") {
+  // Organ 100 along +x (0.5 mm work voxels), then an edge ramping linearly to `beyond` between x = 20 and 24 mm:
+  // half-way (the 50 % partial-volume surface of a 4 mm-thick acquisition voxel) at x = 22.
+  auto scene = [](double beyond) {
+    Grid g;
+    g.size = {70, 7, 7};
+    g.spacing_mm = {0.5, 0.5, 0.5};
+    Volume v(g, 100.0f);
+    for (std::int64_t k = 0; k < 7; ++k)
+      for (std::int64_t j = 0; j < 7; ++j)
+        for (std::int64_t i = 0; i < 70; ++i) {
+          const double x = 0.5 * static_cast<double>(i), a = std::clamp((x - 20.0) / 4.0, 0.0, 1.0);
+          v.at(i, j, k) = static_cast<float>(100.0 + a * (beyond - 100.0));
+        }
+    return v;
+  };
+  const Vec3 origin{3.0, 1.5, 1.5};
+  FeatureOptions fo;
+  fo.window = false;
+  fo.percentile = true;
+  auto hit_x = [&](const Volume& v, const Vec3& dir, const CorrespondenceOptions& co) {
+    const FeatureModel m = fit_feature_model(v, {origin}, 1.0, fo);
+    const RayHit h = search_along_normal(m, v, origin, dir, 30.0, co);
+    REQUIRE(h.outcome == RayOutcome::Feature);
+    return h.target_lps[0];
+  };
+  CorrespondenceOptions co{.step_mm = 0.25, .skip_bright_mm = 0, .persist_voxels = 0, .edge_refine_voxels = 2.0,
+                           .step_edge_sigmas = 0};
+  const Volume dark = scene(0.0);
+  const Grid& g = dark.grid;
+  // Work voxels only: R = 2 x 0.5 mm, the crossing at 22 mm is out of reach of the window exit near 20 mm.
+  CHECK(edge_voxel_mm(g, {1, 0, 0}, co) == Approx(0.5));
+  CHECK(hit_x(dark, {1, 0, 0}, co) < 21.5);
+  // A 4 mm-thick acquisition voxel along x (2 mm in y, 0.5 mm in z): R = 2 x 4 mm along x.
+  co.acquisition_axes_mm = {Vec3{4, 0, 0}, Vec3{0, 2, 0}, Vec3{0, 0, 0.5}};
+  CHECK(edge_voxel_mm(g, {1, 0, 0}, co) == Approx(4.0));
+  CHECK(edge_voxel_mm(g, {0, 0, 1}, co) == Approx(0.5));
+  CHECK(edge_voxel_mm(g, {0, 1, 0}, co) == Approx(2.0));
+  CHECK(edge_voxel_mm(g, {std::sqrt(0.5), std::sqrt(0.5), 0}, co) == Approx(std::sqrt(10.0)));
+  CHECK(hit_x(dark, {1, 0, 0}, co) == Approx(22.0).margin(0.05));
+  // An acquisition finer than the work grid never shrinks the range below one work voxel.
+  CorrespondenceOptions fine = co;
+  fine.acquisition_axes_mm = {Vec3{0.1, 0, 0}, Vec3{0, 0.1, 0}, Vec3{0, 0, 0.1}};
+  CHECK(edge_voxel_mm(g, {1, 0, 0}, fine) == Approx(0.5));
+
+  // The same ramp up to 300, brighter than the organ: the hit stays at the window exit unless edge_refine_bright.
+  const Volume bright = scene(300.0);
+  const double exit_x = hit_x(bright, {1, 0, 0}, CorrespondenceOptions{.step_mm = 0.25, .skip_bright_mm = 0,
+                                                                        .persist_voxels = 0, .edge_refine_voxels = 0,
+                                                                        .step_edge_sigmas = 0});
+  CHECK(exit_x < 20.5);
+  CHECK(hit_x(bright, {1, 0, 0}, co) == Approx(exit_x).margin(1e-9));
+  co.edge_refine_bright = true;
+  CHECK(hit_x(bright, {1, 0, 0}, co) == Approx(22.0).margin(0.05));
+}
+
 TEST_CASE("step-edge evidence stops rays at a faint boundary the window misses, not on noise", "[segment]") {
   // Organ 60 (ball of radius 20 mm) against a neighbour of 50, noise sigma 3 in both (as liver against body-wall
   // muscle in CT): the widened percentile window reaches down to ~51, so about 40 % of the neighbour's voxels are no

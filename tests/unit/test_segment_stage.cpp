@@ -79,9 +79,9 @@ TEST_CASE("segment stage: phantom liver, outputs and accuracy", "[segment][stage
   const SegmentationMetrics m = compare_masks(mask, truth);
   WARN("phantom liver: dice " << m.dice << ", ASSD " << m.assd_mm << " mm, volume " << m.volume_test_ml << " / "
                               << m.volume_reference_ml << " mL");
-  // The issue's target is 0.95; measured 0.924 (README "Segmentation"): the liver touches body-wall muscle at
-  // 10 HU contrast with 12 HU noise and the mask leaks along it. This asserts what is reached, not the target.
-  CHECK(m.dice >= 0.92);
+  // The issue's target: Dice >= 0.95 against the phantom's ground truth. Measured 0.958 (ASSD 0.80 mm) with the
+  // edge refinement counted in acquisition voxels (the 2.5 mm slices) and not moved toward the ribs; 0.940 before.
+  CHECK(m.dice >= 0.95);
 
   const auto report = read_json(out / "report.json");
   bool found = false;
