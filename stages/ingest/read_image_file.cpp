@@ -368,7 +368,7 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
   if (ext != ".mha" && ext != ".mhd") return;
   std::ifstream in(file, std::ios::binary);
   std::string line, data_file;
-  bool compressed = false;
+  bool compressed = false, has_data_file = false;
   std::uint64_t compressed_size = 0;
   while (std::getline(in, line)) {
     const auto eq = line.find('=');
@@ -384,9 +384,19 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
     if (key == "CompressedDataSize") compressed_size = std::strtoull(value.c_str(), nullptr, 10);
     if (key == "ElementDataFile") {
       data_file = value;
+      has_data_file = true;
       break;  // the header ends with ElementDataFile
     }
   }
+  // Without CompressedDataSize MetaIO takes the rest of the stream as the compressed data, and a stream it has read
+  // past its end reports a length of -1: a 2^63-byte buffer.
+  if (compressed && compressed_size == 0)
+    throw IoError("exam " + shown.string() +
+                  " has CompressedData = True but no CompressedDataSize (needed to check the data's length)");
+  // The header ends with its ElementDataFile line; without one psmesh and MetaIO may read different headers.
+  if (!has_data_file)
+    throw IoError("exam " + shown.string() + " has no 'ElementDataFile = ...' line (a MetaImage header ends with it)");
+  if (data_file.empty()) throw IoError("exam " + shown.string() + " has an empty ElementDataFile");
   // MetaIO keeps the name as a C string: a control character (a NUL cuts it to the folder's own name) names
   // something else than the header says.
   for (const char c : data_file)
@@ -407,7 +417,7 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
       throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " is not a regular file");
     have = std::filesystem::file_size(raw, ec);
     if (ec) throw IoError("exam data file " + raw.string() + " cannot be read: " + ec.message());
-  } else if (data_file != "LIST" && data_file.rfind("LIST ", 0) != 0 && !data_file.empty()) {
+  } else if (data_file != "LIST" && data_file.rfind("LIST ", 0) != 0) {
     // A file pattern "name%03d.raw min max step": MetaIO divides by the step (SIGFPE on 0, and on a missing one),
     // formats the name with sprintf (one integer conversion, nothing else) and reads every file it names.
     std::istringstream words(data_file);
@@ -449,11 +459,6 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
   } else {
     return;  // slice lists: left to MetaIO
   }
-  // Without CompressedDataSize MetaIO takes the rest of the stream as the compressed data, and a stream it has read
-  // past its end reports a length of -1: a 2^63-byte buffer.
-  if (compressed && compressed_size == 0)
-    throw IoError("exam " + shown.string() +
-                  " has CompressedData = True but no CompressedDataSize (needed to check the data's length)");
   const std::uint64_t need = compressed ? compressed_size : io->GetImageSizeInBytes();
   if (have < need)
     throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +

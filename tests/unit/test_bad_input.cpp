@@ -97,7 +97,7 @@ TEST_CASE("bad input: truncated exam file", "[bad-input]") {
   }
 }
 
-TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or holds a control character",
+TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or holds a control character, or compressed without its size",
           "[bad-input]") {
   const auto& f = fixture();
   const std::string header = mha_header("3", "4 3 2", "1 1 1");
@@ -109,6 +109,9 @@ TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or
   write_text(f.dir / "nul.mha", head + std::string("ElementDataFile = \0\0LOCAL\n", 26) + std::string(48, '\0'));
   expect_failure({(f.dir / "nul.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "has a control character in its ElementDataFile name");
+  write_text(f.dir / "no_size.mha", head + "CompressedData = True\nElementDataFile = LOCAL\n" + std::string(48, '\0'));
+  expect_failure({(f.dir / "no_size.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
+                 "has CompressedData = True but no CompressedDataSize");
 }
 
 TEST_CASE("bad input: unreadable exam file", "[bad-input]") {

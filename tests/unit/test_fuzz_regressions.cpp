@@ -196,10 +196,14 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
         {"metaio_hang_ndims_1e308.mha", {psm::ExitCode::InvalidExam, "has NDims = '1e308 3' (expected a whole number"}},
         {"ubsan_voxel_count_overflow.mha",
          {psm::ExitCode::InvalidExam, "header announces 2147483648 x 2147483648 x 2147483648 voxels"}},
-        // "ElementDataFile = \0\0LOCAL" named the folder itself (the NUL cuts the name): its "size" passed the length
-        // check and MetaIO asked for a 2^63-byte buffer (ASan allocation-size-too-big)
+        // "ElementDataFile = \0\0LOCAL" named the folder itself (the NUL cuts the name) and CompressedDataSize was
+        // misspelt: MetaIO asked for a 2^63-byte buffer (ASan allocation-size-too-big). Both are refused now; the
+        // compression check comes first (the NUL alone: test_bad_input.cpp)
         {"asan_alloc_nul_data_file_name.mha",
-         {psm::ExitCode::InputUnreadable, "has a control character in its ElementDataFile name"}},
+         {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
+        // the same allocation with no well-formed ElementDataFile line at all
+        {"asan_alloc_compressed_broken_data_file_line.mha",
+         {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
         // a 273-character field name: MetaIO strcpy()s unknown field names into a 255-byte buffer (fortify abort)
         {"metaio_abort_long_field_name.mha",
          {psm::ExitCode::InvalidExam, "header line 3 whose field name is 273 characters long"}},
