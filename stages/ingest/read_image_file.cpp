@@ -18,7 +18,6 @@
 #include <vector>
 
 #include "pipeline/errors.h"
-#include "pipeline/isolated.h"
 #include "stages/ingest/itk_io.h"
 #include "stages/ingest/read_exam.h"
 
@@ -207,87 +206,40 @@ void check_nifti_geometry(const std::filesystem::path& file, const std::filesyst
   if (i16(254) != 0) require(280, 12, "srow");
 }
 
-//! One header field as ITK's MetaIO (MET_Read, ITK 5.2) reads it.
-struct MetaField {
-  std::string name, value;
-  std::size_t name_length = 0;  //!< before MetaIO's 255-byte name buffer
-};
-
-//! The header fields of a MetaImage file the way MetaIO tokenises them, up to and with ElementDataFile (where MetaIO
-//! stops), at most 1000: whitespace (line breaks included) is skipped, a name runs to the next '=', ':' or line break
-//! and loses its trailing blanks, and the value starts after the next '=' or ':' (across line breaks: a line without
-//! one becomes a field whose value is taken from the next line, which hides that line's own name) and its blanks,
-//! and runs to the end of its line. psmesh's checks must see the fields MetaIO will act on, not the lines.
-//! `data_offset` (when given) receives the offset just past the ElementDataFile line (where LOCAL data starts).
-std::vector<MetaField> metaio_fields(const std::filesystem::path& file, std::uint64_t* data_offset = nullptr) {
-  std::ifstream in(file, std::ios::binary);
-  std::vector<MetaField> fields;
-  auto sep = [](int c) { return c == '=' || c == ':'; };
-  auto blank = [](int c) { return c == ' ' || c == '\t'; };
-  while (fields.size() < 1000) {
-    int c = in.get();
-    while (c != EOF && !sep(c) && std::isspace(c)) c = in.get();
-    MetaField f;
-    while (c != EOF && !sep(c) && c != '\r' && c != '\n' && f.name_length < 500) {
-      f.name.push_back(static_cast<char>(c));
-      ++f.name_length;
-      c = in.get();
-    }
-    if (c == EOF) break;
-    if (f.name_length >= 500) {  // MetaIO stops reading the header here
-      fields.push_back(std::move(f));
-      break;
-    }
-    while (!f.name.empty() && blank(static_cast<unsigned char>(f.name.back()))) f.name.pop_back();
-    while (c != EOF && !sep(c)) c = in.get();  // MET_SkipToVal: to the separator, then past it and blanks
-    while (c != EOF && (sep(c) || blank(c))) c = in.get();
-    if (c == EOF) break;
-    std::string rest;
-    if (c != '\n') {
-      rest.push_back(static_cast<char>(c));
-      std::string line;
-      std::getline(in, line);
-      rest += line;
-    }
-    while (!rest.empty() && (std::isspace(static_cast<unsigned char>(rest.back())) != 0)) rest.pop_back();
-    f.value = rest;
-    const bool last = f.name == "ElementDataFile";
-    fields.push_back(std::move(f));
-    if (last) {
-      if (data_offset) *data_offset = in ? static_cast<std::uint64_t>(in.tellg()) : std::filesystem::file_size(file);
-      break;
-    }
-  }
-  return fields;
-}
-
 //! MetaIO reads NDims as a double and then loops that many times per array field: "NDims = 1e308" hangs it. NDims
 //! (and ElementNumberOfChannels) must be whole numbers in [1, 16] before MetaIO reads the header. MetaIO also copies
 //! a field name it does not know into a 255-byte buffer (strcpy: a longer one aborts the process), so field names
-//! must be shorter.
+//! (the text of a header line before its '=', or the whole line without one) must be shorter.
 void check_metaimage_header(const std::filesystem::path& file, const std::filesystem::path& shown) {
   const std::string ext = lower_extension(shown);
   if (ext != ".mha" && ext != ".mhd") return;
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
   constexpr std::size_t kMaxFieldName = 250;
-  const std::vector<MetaField> fields = metaio_fields(file);
-  for (std::size_t n = 0; n < fields.size(); ++n) {
-    const MetaField& f = fields[n];
-    if (f.name_length >= kMaxFieldName)
-      throw InvalidExam("exam " + shown.string() + " has a MetaImage header field (number " + std::to_string(n + 1) +
-                        ") whose name is " + std::to_string(f.name_length) + " characters long (at most " +
+  for (int n = 0; n < 1000 && std::getline(in, line); ++n) {
+    const auto eq = line.find('=');
+    const std::size_t name_length = eq == std::string::npos ? line.size() : eq;
+    if (name_length >= kMaxFieldName)
+      throw InvalidExam("exam " + shown.string() + " has a MetaImage header line " + std::to_string(n + 1) +
+                        " whose field name is " + std::to_string(name_length) + " characters long (at most " +
                         std::to_string(kMaxFieldName - 1) + ")");
-    if (f.name != "NDims" && f.name != "ElementNumberOfChannels") continue;
+    if (eq == std::string::npos) continue;
+    std::string key = line.substr(0, eq);
+    key.erase(key.find_last_not_of(" \t\r") + 1);
+    key.erase(0, key.find_first_not_of(" \t"));
+    if (key == "ElementDataFile") break;
+    if (key != "NDims" && key != "ElementNumberOfChannels") continue;
+    const std::string value = line.substr(eq + 1);
     char* end = nullptr;
-    const double v = std::strtod(f.value.c_str(), &end);
+    const double v = std::strtod(value.c_str(), &end);
     while (end && (*end == ' ' || *end == '\t' || *end == '\r')) ++end;
-    if (end == f.value.c_str() || (end && *end != '\0') || !(v >= 1 && v <= 16) || v != std::floor(v))
-      throw InvalidExam("exam " + shown.string() + " has " + f.name + " = '" + f.value.substr(0, 40) +
+    if (end == value.c_str() || (end && *end != '\0') || !(v >= 1 && v <= 16) || v != std::floor(v))
+      throw InvalidExam("exam " + shown.string() + " has " + key + " = '" + value.substr(0, 40) +
                         "' (expected a whole number from 1 to 16)");
   }
 }
 
-//! ImageIO for `file` with its header read and checked before any voxel is allocated (after check_nrrd_spacing,
-//! check_nifti_geometry and check_metaimage_header, which the caller runs first).
+//! ImageIO for `file` with its header read and checked before any voxel is allocated.
 itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const std::filesystem::path& shown,
                                        const char* what) {
   itk_bridge::register_file_factories();
@@ -296,6 +248,9 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
     throw IoError(std::string(what) + " is not a readable NIfTI, NRRD or MetaImage file (" + lower_extension(shown) +
                   "): " + shown.string());
   io->SetFileName(file.string());
+  check_nrrd_spacing(file, shown);
+  check_nifti_geometry(file, shown);
+  check_metaimage_header(file, shown);
   try {
     io->ReadImageInformation();
   } catch (const itk::ExceptionObject& e) {
@@ -408,20 +363,29 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
 
 //! MetaIO, like niftilib, only prints "data not read completely" on a short file; check the sizes from the header.
 void check_metaimage_length(const std::filesystem::path& file, const std::filesystem::path& shown,
-                            std::uint64_t image_bytes) {
+                            itk::ImageIOBase* io) {
   const std::string ext = lower_extension(shown);
   if (ext != ".mha" && ext != ".mhd") return;
-  std::string data_file;
+  std::ifstream in(file, std::ios::binary);
+  std::string line, data_file;
   bool compressed = false, has_data_file = false;
-  std::uint64_t compressed_size = 0, header_end = 0;
-  for (const MetaField& f : metaio_fields(file, &header_end)) {
+  std::uint64_t compressed_size = 0;
+  while (std::getline(in, line)) {
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) continue;
+    std::string key = line.substr(0, eq), value = line.substr(eq + 1);
+    auto trim = [](std::string& t) {
+      t.erase(0, t.find_first_not_of(" \t\r"));
+      t.erase(t.find_last_not_of(" \t\r") + 1);
+    };
+    trim(key), trim(value);
     // MetaIO takes any value starting with T, t or 1 for true.
-    if (f.name == "CompressedData")
-      compressed = !f.value.empty() && (f.value[0] == 'T' || f.value[0] == 't' || f.value[0] == '1');
-    if (f.name == "CompressedDataSize") compressed_size = std::strtoull(f.value.c_str(), nullptr, 10);
-    if (f.name == "ElementDataFile") {
-      data_file = f.value;
+    if (key == "CompressedData") compressed = !value.empty() && (value[0] == 'T' || value[0] == 't' || value[0] == '1');
+    if (key == "CompressedDataSize") compressed_size = std::strtoull(value.c_str(), nullptr, 10);
+    if (key == "ElementDataFile") {
+      data_file = value;
       has_data_file = true;
+      break;  // the header ends with ElementDataFile
     }
   }
   // Without CompressedDataSize MetaIO takes the rest of the stream as the compressed data, and a stream it has read
@@ -441,6 +405,7 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
   std::error_code ec;
   std::uint64_t have = 0;
   if (data_file == "LOCAL") {
+    const auto header_end = static_cast<std::uint64_t>(in.tellg());
     const auto size = std::filesystem::file_size(file, ec);
     have = size > header_end ? size - header_end : 0;
   } else if (!data_file.empty() && data_file.find(' ') == std::string::npos && data_file != "LIST") {
@@ -494,7 +459,7 @@ void check_metaimage_length(const std::filesystem::path& file, const std::filesy
   } else {
     return;  // slice lists: left to MetaIO
   }
-  const std::uint64_t need = compressed ? compressed_size : image_bytes;
+  const std::uint64_t need = compressed ? compressed_size : io->GetImageSizeInBytes();
   if (have < need)
     throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +
                   " bytes of voxel data, its header announces " + std::to_string(need));
@@ -507,43 +472,75 @@ void convert(const std::vector<char>& raw, std::vector<T>& out) {
   for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<T>(src[i]);
 }
 
-//! What the parent needs of a header read in a child process (plain data, sent through the pipe as bytes).
-struct HeaderInfo {
-  std::uint64_t dims[3];
-  double origin[3], spacing[3], direction[3][3];  //!< direction[r][a]: row r of axis a's column
-  int component_type;                              //!< itk::IOComponentEnum
-  std::uint64_t component_size, image_bytes;
-  char format[32];
-};
-
-std::string encode_header(const itk::ImageIOBase* io) {
-  HeaderInfo h{};
-  for (unsigned a = 0; a < 3; ++a) {
-    h.dims[a] = io->GetDimensions(a);
-    h.origin[a] = io->GetOrigin(a);
-    h.spacing[a] = io->GetSpacing(a);
-    const auto column = io->GetDirection(a);
-    for (unsigned r = 0; r < 3; ++r) h.direction[r][a] = r < column.size() ? column[r] : (r == a ? 1.0 : 0.0);
+//! The voxels of the whole 3-D image, read by the ImageIO straight into the result (float files) or through one
+//! buffer of the stored type (others): no ITK image in between, so the peak is the result plus the stored data.
+template <class T>
+Image<T> read_voxels(const std::filesystem::path& shown, itk::ImageIOBase* io, const char* what,
+                     const ExamHeaderCheck& check) {
+  Image<T> out;
+  Grid& g = out.grid;
+  const unsigned dims = io->GetNumberOfDimensions();
+  itk::ImageIORegion region(dims);
+  for (unsigned a = 0; a < dims; ++a) {
+    region.SetIndex(a, 0);
+    region.SetSize(a, io->GetDimensions(a));
   }
-  h.component_type = static_cast<int>(io->GetComponentType());
-  h.component_size = io->GetComponentSize();
-  h.image_bytes = io->GetImageSizeInBytes();
-  std::snprintf(h.format, sizeof h.format, "%s", format_of(io).c_str());
-  return std::string(reinterpret_cast<const char*>(&h), sizeof h);
-}
-
-HeaderInfo decode_header(const std::string& bytes) {
-  if (bytes.size() != sizeof(HeaderInfo)) throw InternalError("image header answer of the wrong size");
-  HeaderInfo h;
-  std::memcpy(&h, bytes.data(), sizeof h);
-  return h;
-}
-
-//! Stored components of type S at `raw` converted to T.
-template <class S, class T>
-void convert(const void* raw, std::vector<T>& out) {
-  const auto* src = static_cast<const S*>(raw);
-  for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<T>(src[i]);
+  io->SetIORegion(region);
+  for (unsigned a = 0; a < 3; ++a) {
+    g.size[a] = static_cast<std::int64_t>(io->GetDimensions(a));
+    g.origin_mm[a] = io->GetOrigin(a);
+    g.spacing_mm[a] = io->GetSpacing(a);
+    const auto column = io->GetDirection(a);
+    for (unsigned r = 0; r < 3; ++r) g.direction[r][a] = r < column.size() ? column[r] : (r == a ? 1.0 : 0.0);
+  }
+  // Sizes beyond int64 or whose product overflows (NRRD and MetaImage sizes are 64-bit): Grid::voxel_count(), the
+  // header check's estimate and the allocation below would wrap, and a small buffer would take a large read.
+  std::int64_t voxels = 1;
+  for (unsigned a = 0; a < 3; ++a)
+    if (io->GetDimensions(a) > (itk::SizeValueType{1} << 40) ||
+        __builtin_mul_overflow(voxels, g.size[a], &voxels) || voxels > (std::int64_t{1} << 40))
+      throw InvalidExam(std::string(what) + " header announces " + std::to_string(io->GetDimensions(0)) + " x " +
+                        std::to_string(io->GetDimensions(1)) + " x " + std::to_string(io->GetDimensions(2)) +
+                        " voxels (more than 2^40): " + shown.string());
+  if (check) {
+    validate_grid(g, (std::string(what) + " " + shown.string()).c_str());
+    check(g, static_cast<int>(io->GetComponentSize()));
+  }
+  out.voxels.resize(static_cast<std::size_t>(g.voxel_count()));
+  using C = itk::IOComponentEnum;
+  const C type = io->GetComponentType();
+  try {
+    if ((type == C::FLOAT && std::is_same_v<T, float>) || (type == C::UCHAR && std::is_same_v<T, std::uint8_t>)) {
+      io->Read(out.voxels.data());
+      return out;
+    }
+    std::vector<char> raw(io->GetImageSizeInBytes());
+    if (raw.size() != out.voxels.size() * io->GetComponentSize())
+      throw IoError(std::string(what) + " has " + std::to_string(raw.size()) + " bytes of voxels for " +
+                    std::to_string(out.voxels.size()) + " voxels: " + shown.string());
+    io->Read(raw.data());
+    switch (type) {
+      case C::UCHAR: convert<std::uint8_t>(raw, out.voxels); break;
+      case C::CHAR: convert<std::int8_t>(raw, out.voxels); break;
+      case C::USHORT: convert<std::uint16_t>(raw, out.voxels); break;
+      case C::SHORT: convert<std::int16_t>(raw, out.voxels); break;
+      case C::UINT: convert<std::uint32_t>(raw, out.voxels); break;
+      case C::INT: convert<std::int32_t>(raw, out.voxels); break;
+      case C::ULONG: convert<unsigned long>(raw, out.voxels); break;
+      case C::LONG: convert<long>(raw, out.voxels); break;
+      case C::ULONGLONG: convert<unsigned long long>(raw, out.voxels); break;
+      case C::LONGLONG: convert<long long>(raw, out.voxels); break;
+      case C::FLOAT: convert<float>(raw, out.voxels); break;
+      case C::DOUBLE: convert<double>(raw, out.voxels); break;
+      default:
+        throw InvalidExam(std::string(what) + " has an unsupported voxel type " +
+                          itk::ImageIOBase::GetComponentTypeAsString(type) + ": " + shown.string());
+    }
+  } catch (const itk::ExceptionObject& e) {
+    throw IoError(std::string(what) + " cannot be read (truncated or corrupt?): " + shown.string() + ": " +
+                  itk_bridge::one_line(e));
+  }
+  return out;
 }
 
 Modality guess_modality(const Volume& v) {
@@ -560,113 +557,25 @@ struct Loaded {
   std::string format, stored_pixel_type;
 };
 
-//! ITK's readers (MetaIO, NrrdIO, niftilib) are C and C++ of another age: the fuzzers found heap corruption, aborts,
-//! SIGFPE and 2^63-byte allocations on hostile headers in MetaIO alone, more than psmesh's header checks can foresee.
-//! So, as GDCM's (read_dicom.cpp), they run in child processes (pipeline/isolated.h): one reads and checks the header,
-//! the parent checks the grid and the memory budget and maps a shared buffer, a second reads the stored voxels into
-//! it. A reader that crashes ends its child and psmesh reports the file and the signal.
-constexpr std::size_t kReaderBaseMiB = 1024;
-
 template <class T>
 Loaded<T> load_checked(const std::filesystem::path& given, const char* what, const ExamHeaderCheck& check = {}) {
   check_readable(given, what);
   const IsolatedPath isolated(given);
   const std::filesystem::path& file = isolated.path();
   const CerrCapture quiet;
-  auto itk_guarded = [&](auto&& work) {
-    try {
-      return work();
-    } catch (const itk::ExceptionObject& e) {  // any ITK call the steps do not wrap themselves
-      throw IoError(std::string(what) + " cannot be read: " + given.string() + ": " + itk_bridge::one_line(e));
-    }
-  };
-  // psmesh's own checks of the file run here, in this process (the fuzzers see their coverage); only ITK's calls run
-  // in the children.
-  check_nrrd_spacing(file, given);
-  check_nifti_geometry(file, given);
-  check_metaimage_header(file, given);
-  const HeaderInfo h = decode_header(run_isolated(
-      [&] { return itk_guarded([&] { return encode_header(open_checked(file, given, what).GetPointer()); }); },
-      {.what = std::string("reading the header of ") + what + " " + given.string(),
-       .memory_limit_mib = kReaderBaseMiB}));
-  check_nifti_length(file, given);
-  check_metaimage_length(file, given, h.image_bytes);
-
-  Loaded<T> out;
-  Grid& g = out.image.grid;
-  for (unsigned a = 0; a < 3; ++a) {
-    g.size[a] = static_cast<std::int64_t>(h.dims[a]);
-    g.origin_mm[a] = h.origin[a];
-    g.spacing_mm[a] = h.spacing[a];
-    for (unsigned r = 0; r < 3; ++r) g.direction[r][a] = h.direction[r][a];
+  try {
+    auto io = open_checked(file, given, what);
+    check_nifti_length(file, given);
+    check_metaimage_length(file, given, io.GetPointer());
+    Loaded<T> out;
+    out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
+    out.format = format_of(io.GetPointer());
+    out.image = read_voxels<T>(given, io.GetPointer(), what, check);
+    validate_grid(out.image.grid, (std::string(what) + " " + given.string()).c_str());
+    return out;
+  } catch (const itk::ExceptionObject& e) {  // any ITK call the steps above do not wrap themselves
+    throw IoError(std::string(what) + " cannot be read: " + given.string() + ": " + itk_bridge::one_line(e));
   }
-  // Sizes beyond int64 or whose product overflows (NRRD and MetaImage sizes are 64-bit): Grid::voxel_count(), the
-  // header check's estimate and the allocation below would wrap, and a small buffer would take a large read.
-  std::int64_t voxels = 1;
-  for (unsigned a = 0; a < 3; ++a)
-    if (h.dims[a] > (std::uint64_t{1} << 40) || __builtin_mul_overflow(voxels, g.size[a], &voxels) ||
-        voxels > (std::int64_t{1} << 40))
-      throw InvalidExam(std::string(what) + " header announces " + std::to_string(h.dims[0]) + " x " +
-                        std::to_string(h.dims[1]) + " x " + std::to_string(h.dims[2]) +
-                        " voxels (more than 2^40): " + given.string());
-  using C = itk::IOComponentEnum;
-  const auto type = static_cast<C>(h.component_type);
-  out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(type);
-  out.format = h.format;
-  if (check) {
-    validate_grid(g, (std::string(what) + " " + given.string()).c_str());
-    check(g, static_cast<int>(h.component_size));
-  }
-  if (h.image_bytes != static_cast<std::uint64_t>(voxels) * h.component_size)
-    throw IoError(std::string(what) + " has " + std::to_string(h.image_bytes) + " bytes of voxels for " +
-                  std::to_string(voxels) + " voxels: " + given.string());
-  out.image.voxels.resize(static_cast<std::size_t>(voxels));
-
-  SharedBuffer stored(std::max<std::size_t>(1, static_cast<std::size_t>(h.image_bytes)));
-  (void)run_isolated(
-      [&] {
-        return itk_guarded([&] {
-          auto io = open_checked(file, given, what);
-          itk::ImageIORegion region(io->GetNumberOfDimensions());
-          for (unsigned a = 0; a < io->GetNumberOfDimensions(); ++a) {
-            region.SetIndex(a, 0);
-            region.SetSize(a, io->GetDimensions(a));
-          }
-          io->SetIORegion(region);
-          if (io->GetImageSizeInBytes() != h.image_bytes)
-            throw IoError(std::string(what) + " changed while it was read: " + given.string());
-          try {
-            io->Read(stored.data());
-          } catch (const itk::ExceptionObject& e) {
-            throw IoError(std::string(what) + " cannot be read (truncated or corrupt?): " + given.string() + ": " +
-                          itk_bridge::one_line(e));
-          }
-          return std::string();
-        });
-      },
-      {.what = std::string("reading the voxels of ") + what + " " + given.string(),
-       .memory_limit_mib = kReaderBaseMiB + 2 * static_cast<std::size_t>(h.image_bytes >> 20)});
-
-  const void* raw = stored.data();
-  switch (type) {
-    case C::UCHAR: convert<std::uint8_t>(raw, out.image.voxels); break;
-    case C::CHAR: convert<std::int8_t>(raw, out.image.voxels); break;
-    case C::USHORT: convert<std::uint16_t>(raw, out.image.voxels); break;
-    case C::SHORT: convert<std::int16_t>(raw, out.image.voxels); break;
-    case C::UINT: convert<std::uint32_t>(raw, out.image.voxels); break;
-    case C::INT: convert<std::int32_t>(raw, out.image.voxels); break;
-    case C::ULONG: convert<unsigned long>(raw, out.image.voxels); break;
-    case C::LONG: convert<long>(raw, out.image.voxels); break;
-    case C::ULONGLONG: convert<unsigned long long>(raw, out.image.voxels); break;
-    case C::LONGLONG: convert<long long>(raw, out.image.voxels); break;
-    case C::FLOAT: convert<float>(raw, out.image.voxels); break;
-    case C::DOUBLE: convert<double>(raw, out.image.voxels); break;
-    default:
-      throw InvalidExam(std::string(what) + " has an unsupported voxel type " +
-                        itk::ImageIOBase::GetComponentTypeAsString(type) + ": " + given.string());
-  }
-  validate_grid(out.image.grid, (std::string(what) + " " + given.string()).c_str());
-  return out;
 }
 
 }  // namespace

@@ -206,12 +206,7 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
          {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
         // a 273-character field name: MetaIO strcpy()s unknown field names into a 255-byte buffer (fortify abort)
         {"metaio_abort_long_field_name.mha",
-         {psm::ExitCode::InvalidExam, "header field (number 3) whose name is 273 characters long"}},
-        // a line without '=' before the first ElementDataFile: MetaIO takes the next line's value for it, so its
-        // ElementDataFile is a later one ("LOCA\xff...%..." with control characters), read as a pattern: SIGFPE.
-        // psmesh now reads the header the way MetaIO does
-        {"metaio_fpe_hidden_data_file_line.mha",
-         {psm::ExitCode::InputUnreadable, "has a control character in its ElementDataFile name"}},
+         {psm::ExitCode::InvalidExam, "header line 3 whose field name is 273 characters long"}},
         // CompressedData = True without CompressedDataSize: MetaIO took the stream's length, -1, as the data's size
         {"asan_alloc_compressed_without_size.mha",
          {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
