@@ -44,7 +44,8 @@ target_link_libraries(psmesh_fuzz_core PUBLIC nlohmann_json::nlohmann_json ZLIB:
 # The ITK/GDCM readers (NIfTI, NRRD, MetaImage, DICOM): translation units that see ITK headers and no system Eigen,
 # as psmesh_itk at the top level.
 add_library(psmesh_fuzz_itk STATIC
-  ${PROJECT_SOURCE_DIR}/stages/ingest/read_image_file.cpp ${PROJECT_SOURCE_DIR}/stages/ingest/read_dicom.cpp)
+  ${PROJECT_SOURCE_DIR}/stages/ingest/read_image_file.cpp ${PROJECT_SOURCE_DIR}/stages/ingest/read_metaimage.cpp
+  ${PROJECT_SOURCE_DIR}/stages/ingest/read_dicom.cpp)
 psmesh_target_options(psmesh_fuzz_itk)
 target_compile_options(psmesh_fuzz_itk PRIVATE ${PSMESH_FUZZ_COMPILE_FLAGS})
 target_include_directories(psmesh_fuzz_itk PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)

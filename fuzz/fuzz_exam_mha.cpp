@@ -1,9 +1,11 @@
-// libFuzzer target: MetaImage exams (psm::read_image_file, stages/ingest/read_image_file.cpp, through ITK's MetaIO).
+// libFuzzer target: MetaImage exams (psm::read_image_file -> stages/ingest/read_metaimage.cpp, psmesh's own reader;
+// ITK's MetaIO no longer reads: fuzzing kept finding crashes inside it).
 // Input: a MetaImage file. With "ElementDataFile = LOCAL" (or no ElementDataFile line) it is written whole as
 // exam.mha; otherwise the header up to the end of its ElementDataFile line is written as exam.mhd and the remaining
 // bytes as exam.raw next to it (the seed inputs name "ElementDataFile = exam.raw"). The header check refuses grids
 // over the memory budget. Covers: NDims/DimSize/ElementSpacing/ElementType/ElementNumberOfChannels, byte order,
-// CompressedData/CompressedDataSize, TransformMatrix, HeaderSize, truncated data, detached and missing data files.
+// CompressedData/CompressedDataSize, TransformMatrix, HeaderSize, truncated data, detached and missing data files,
+// LIST and pattern slice files.
 #include "fuzz/fuzz_support.h"
 #include "stages/ingest/read_exam.h"
 

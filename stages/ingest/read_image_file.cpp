@@ -1,4 +1,5 @@
-// Reading NIfTI / NRRD / MetaImage files through ITK into psm::Exam. ITK translation unit (psmesh_itk).
+// Reading NIfTI / NRRD files through ITK (MetaImage: read_metaimage.cpp) into psm::Exam. ITK translation unit
+// (psmesh_itk).
 #include <itkImageIOBase.h>
 #include <itkImageIOFactory.h>
 #include <stdlib.h>
@@ -20,6 +21,7 @@
 #include "pipeline/errors.h"
 #include "stages/ingest/itk_io.h"
 #include "stages/ingest/read_exam.h"
+#include "stages/ingest/read_metaimage.h"
 
 namespace psm {
 namespace {
@@ -206,39 +208,6 @@ void check_nifti_geometry(const std::filesystem::path& file, const std::filesyst
   if (i16(254) != 0) require(280, 12, "srow");
 }
 
-//! MetaIO reads NDims as a double and then loops that many times per array field: "NDims = 1e308" hangs it. NDims
-//! (and ElementNumberOfChannels) must be whole numbers in [1, 16] before MetaIO reads the header. MetaIO also copies
-//! a field name it does not know into a 255-byte buffer (strcpy: a longer one aborts the process), so field names
-//! (the text of a header line before its '=', or the whole line without one) must be shorter.
-void check_metaimage_header(const std::filesystem::path& file, const std::filesystem::path& shown) {
-  const std::string ext = lower_extension(shown);
-  if (ext != ".mha" && ext != ".mhd") return;
-  std::ifstream in(file, std::ios::binary);
-  std::string line;
-  constexpr std::size_t kMaxFieldName = 250;
-  for (int n = 0; n < 1000 && std::getline(in, line); ++n) {
-    const auto eq = line.find('=');
-    const std::size_t name_length = eq == std::string::npos ? line.size() : eq;
-    if (name_length >= kMaxFieldName)
-      throw InvalidExam("exam " + shown.string() + " has a MetaImage header line " + std::to_string(n + 1) +
-                        " whose field name is " + std::to_string(name_length) + " characters long (at most " +
-                        std::to_string(kMaxFieldName - 1) + ")");
-    if (eq == std::string::npos) continue;
-    std::string key = line.substr(0, eq);
-    key.erase(key.find_last_not_of(" \t\r") + 1);
-    key.erase(0, key.find_first_not_of(" \t"));
-    if (key == "ElementDataFile") break;
-    if (key != "NDims" && key != "ElementNumberOfChannels") continue;
-    const std::string value = line.substr(eq + 1);
-    char* end = nullptr;
-    const double v = std::strtod(value.c_str(), &end);
-    while (end && (*end == ' ' || *end == '\t' || *end == '\r')) ++end;
-    if (end == value.c_str() || (end && *end != '\0') || !(v >= 1 && v <= 16) || v != std::floor(v))
-      throw InvalidExam("exam " + shown.string() + " has " + key + " = '" + value.substr(0, 40) +
-                        "' (expected a whole number from 1 to 16)");
-  }
-}
-
 //! ImageIO for `file` with its header read and checked before any voxel is allocated.
 itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const std::filesystem::path& shown,
                                        const char* what) {
@@ -250,7 +219,6 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
   io->SetFileName(file.string());
   check_nrrd_spacing(file, shown);
   check_nifti_geometry(file, shown);
-  check_metaimage_header(file, shown);
   try {
     io->ReadImageInformation();
   } catch (const itk::ExceptionObject& e) {
@@ -361,110 +329,6 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
                   " bytes of image data and header, its header announces " + std::to_string(need));
 }
 
-//! MetaIO, like niftilib, only prints "data not read completely" on a short file; check the sizes from the header.
-void check_metaimage_length(const std::filesystem::path& file, const std::filesystem::path& shown,
-                            itk::ImageIOBase* io) {
-  const std::string ext = lower_extension(shown);
-  if (ext != ".mha" && ext != ".mhd") return;
-  std::ifstream in(file, std::ios::binary);
-  std::string line, data_file;
-  bool compressed = false, has_data_file = false;
-  std::uint64_t compressed_size = 0;
-  while (std::getline(in, line)) {
-    const auto eq = line.find('=');
-    if (eq == std::string::npos) continue;
-    std::string key = line.substr(0, eq), value = line.substr(eq + 1);
-    auto trim = [](std::string& t) {
-      t.erase(0, t.find_first_not_of(" \t\r"));
-      t.erase(t.find_last_not_of(" \t\r") + 1);
-    };
-    trim(key), trim(value);
-    // MetaIO takes any value starting with T, t or 1 for true.
-    if (key == "CompressedData") compressed = !value.empty() && (value[0] == 'T' || value[0] == 't' || value[0] == '1');
-    if (key == "CompressedDataSize") compressed_size = std::strtoull(value.c_str(), nullptr, 10);
-    if (key == "ElementDataFile") {
-      data_file = value;
-      has_data_file = true;
-      break;  // the header ends with ElementDataFile
-    }
-  }
-  // Without CompressedDataSize MetaIO takes the rest of the stream as the compressed data, and a stream it has read
-  // past its end reports a length of -1: a 2^63-byte buffer.
-  if (compressed && compressed_size == 0)
-    throw IoError("exam " + shown.string() +
-                  " has CompressedData = True but no CompressedDataSize (needed to check the data's length)");
-  // The header ends with its ElementDataFile line; without one psmesh and MetaIO may read different headers.
-  if (!has_data_file)
-    throw IoError("exam " + shown.string() + " has no 'ElementDataFile = ...' line (a MetaImage header ends with it)");
-  if (data_file.empty()) throw IoError("exam " + shown.string() + " has an empty ElementDataFile");
-  // MetaIO keeps the name as a C string: a control character (a NUL cuts it to the folder's own name) names
-  // something else than the header says.
-  for (const char c : data_file)
-    if (static_cast<unsigned char>(c) < 0x20 && c != '\t')
-      throw IoError("exam " + shown.string() + " has a control character in its ElementDataFile name");
-  std::error_code ec;
-  std::uint64_t have = 0;
-  if (data_file == "LOCAL") {
-    const auto header_end = static_cast<std::uint64_t>(in.tellg());
-    const auto size = std::filesystem::file_size(file, ec);
-    have = size > header_end ? size - header_end : 0;
-  } else if (!data_file.empty() && data_file.find(' ') == std::string::npos && data_file != "LIST") {
-    const auto raw = shown.parent_path() / data_file;
-    if (!std::filesystem::exists(raw, ec))
-      throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " does not exist");
-    // A folder (or anything but a file) has no size: MetaIO would take its "length" and allocate that much.
-    if (!std::filesystem::is_regular_file(raw, ec))
-      throw IoError("exam data file " + raw.string() + " named by " + shown.string() + " is not a regular file");
-    have = std::filesystem::file_size(raw, ec);
-    if (ec) throw IoError("exam data file " + raw.string() + " cannot be read: " + ec.message());
-  } else if (data_file != "LIST" && data_file.rfind("LIST ", 0) != 0) {
-    // A file pattern "name%03d.raw min max step": MetaIO divides by the step (SIGFPE on 0, and on a missing one),
-    // formats the name with sprintf (one integer conversion, nothing else) and reads every file it names.
-    std::istringstream words(data_file);
-    std::vector<std::string> w;
-    for (std::string t; words >> t;) w.push_back(t);
-    auto integer = [](const std::string& t, long& v) {
-      char* end = nullptr;
-      v = std::strtol(t.c_str(), &end, 10);
-      return !t.empty() && *end == '\0';
-    };
-    auto one_integer_conversion = [](const std::string& name) {
-      const auto pct = name.find('%');
-      if (pct == std::string::npos || name.find('%', pct + 1) != std::string::npos) return false;
-      std::size_t q = pct + 1;
-      while (q < name.size() && q - pct <= 3 && std::isdigit(static_cast<unsigned char>(name[q]))) ++q;
-      return q < name.size() && (name[q] == 'd' || name[q] == 'i');
-    };
-    long lo = 0, hi = 0, step = 0;
-    if (w.size() != 4 || !one_integer_conversion(w[0]) || !integer(w[1], lo) || !integer(w[2], hi) ||
-        !integer(w[3], step) || step == 0 || std::abs(lo) > INT_MAX / 2 || std::abs(hi) > INT_MAX / 2 ||
-        std::abs(step) > INT_MAX / 2 || (hi - lo) / step < 0 || (hi - lo) / step > 100000)
-      throw IoError("exam " + shown.string() + " has a malformed ElementDataFile pattern '" + data_file.substr(0, 100) +
-                    "' (expected: name%d.raw first last step, step not 0)");
-    const auto pct = w[0].find('%');
-    const auto conv = w[0].find_first_of("di", pct);
-    const std::string flags = w[0].substr(pct + 1, conv - pct - 1);  // digits: a width, with a leading 0 zero-padded
-    const int width = flags.empty() ? 0 : std::stoi(flags);
-    for (long i = lo; step > 0 ? i <= hi : i >= hi; i += step) {
-      char number[32];
-      std::snprintf(number, sizeof number, !flags.empty() && flags[0] == '0' ? "%0*d" : "%*d", width,
-                    static_cast<int>(i));
-      const auto raw = shown.parent_path() / (w[0].substr(0, pct) + number + w[0].substr(conv + 1));
-      if (!std::filesystem::is_regular_file(raw, ec))
-        throw IoError("exam data file " + raw.string() + " named by the pattern of " + shown.string() +
-                      " does not exist or is not a regular file");
-      have += std::filesystem::file_size(raw, ec);
-      if (ec) throw IoError("exam data file " + raw.string() + " cannot be read: " + ec.message());
-    }
-  } else {
-    return;  // slice lists: left to MetaIO
-  }
-  const std::uint64_t need = compressed ? compressed_size : io->GetImageSizeInBytes();
-  if (have < need)
-    throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +
-                  " bytes of voxel data, its header announces " + std::to_string(need));
-}
-
 //! Stored components of type S converted to T.
 template <class S, class T>
 void convert(const std::vector<char>& raw, std::vector<T>& out) {
@@ -560,13 +424,20 @@ struct Loaded {
 template <class T>
 Loaded<T> load_checked(const std::filesystem::path& given, const char* what, const ExamHeaderCheck& check = {}) {
   check_readable(given, what);
+  if (const std::string ext = lower_extension(given); ext == ".mha" || ext == ".mhd") {
+    MetaImageRead<T> meta = read_metaimage<T>(given, what, check);  // psmesh's own reader, not MetaIO
+    Loaded<T> out;
+    out.image = std::move(meta.image);
+    out.stored_pixel_type = std::move(meta.stored_pixel_type);
+    out.format = "metaimage";
+    return out;
+  }
   const IsolatedPath isolated(given);
   const std::filesystem::path& file = isolated.path();
   const CerrCapture quiet;
   try {
     auto io = open_checked(file, given, what);
     check_nifti_length(file, given);
-    check_metaimage_length(file, given, io.GetPointer());
     Loaded<T> out;
     out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
     out.format = format_of(io.GetPointer());

@@ -97,7 +97,7 @@ TEST_CASE("bad input: truncated exam file", "[bad-input]") {
   }
 }
 
-TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or holds a control character, or compressed without its size",
+TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or holds a control character, or whose compressed data are not a zlib stream",
           "[bad-input]") {
   const auto& f = fixture();
   const std::string header = mha_header("3", "4 3 2", "1 1 1");
@@ -108,10 +108,12 @@ TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or
                  "voxels.raw named by " + (f.dir / "folder.mhd").string() + " is not a regular file");
   write_text(f.dir / "nul.mha", head + std::string("ElementDataFile = \0\0LOCAL\n", 26) + std::string(48, '\0'));
   expect_failure({(f.dir / "nul.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
-                 "has a control character in its ElementDataFile name");
+                 "has a control character in its MetaImage header line 7");
+  // without CompressedDataSize the rest of the file is the stream: 48 zero bytes are not one
   write_text(f.dir / "no_size.mha", head + "CompressedData = True\nElementDataFile = LOCAL\n" + std::string(48, '\0'));
   expect_failure({(f.dir / "no_size.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
-                 "has CompressedData = True but no CompressedDataSize");
+                 "the compressed voxels of " + (f.dir / "no_size.mha").string() +
+                     " give 0 bytes, its header announces 48 (the stream stops: unknown compression method)");
 }
 
 TEST_CASE("bad input: unreadable exam file", "[bad-input]") {

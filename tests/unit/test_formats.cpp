@@ -131,3 +131,123 @@ TEST_CASE("MetaImage with one data file per slice (ElementDataFile pattern) is r
     }
   }
 }
+
+namespace {
+
+void write_bytes(const std::filesystem::path& p, const std::string& bytes) {
+  std::ofstream(p, std::ios::binary) << bytes;
+}
+
+//! n 16-bit values v0, v0+1, ... in the given byte order.
+std::string shorts(int n, int v0, bool big_endian) {
+  std::string s;
+  for (int i = 0; i < n; ++i) {
+    const auto v = static_cast<std::uint16_t>(v0 + i);
+    const char lo = static_cast<char>(v & 0xff), hi = static_cast<char>(v >> 8);
+    s += big_endian ? std::string{hi, lo} : std::string{lo, hi};
+  }
+  return s;
+}
+
+std::string refusal(const std::filesystem::path& p) {
+  try {
+    (void)read_exam(p, IngestOptions{});
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "(read without error)";
+}
+
+}  // namespace
+
+TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST, synonyms, 4-D, compressed without "
+          "its size",
+          "[formats]") {
+  const auto dir = test::fresh_dir("formats_metaimage");
+  const std::string grid = "NDims = 3\nDimSize = 3 2 2\n";
+  SECTION("big-endian unsigned shorts after 5 skipped bytes, ElementSize for the spacing, Position for the offset") {
+    write_bytes(dir / "be.raw", "JUNK!" + shorts(12, 1000, true));
+    write_bytes(dir / "be.mhd", "ObjectType = Image\n" + grid +
+                                    "ElementType = MET_USHORT\nElementSize = 0.5 0.25 3\nPosition = 1 -2 3.5\n"
+                                    "BinaryDataByteOrderMSB = True\nHeaderSize = 5\nElementDataFile = be.raw\n");
+    const Exam e = read_exam(dir / "be.mhd", IngestOptions{});
+    CHECK(e.image.grid.spacing_mm == Vec3{0.5, 0.25, 3});
+    CHECK(e.image.grid.origin_mm == Vec3{1, -2, 3.5});
+    for (int v = 0; v < 12; ++v) CHECK(e.image.voxels[v] == 1000.0f + v);
+    CHECK(e.info.stored_pixel_type == "unsigned_short");
+    CHECK(e.info.format == "metaimage");
+  }
+  SECTION("HeaderSize = -1 takes the data from the file's end; 'Local' in any case; a 4-D header with one volume") {
+    write_bytes(dir / "tail.raw", std::string(7, 'x') + shorts(12, -5, false));
+    write_bytes(dir / "tail.mhd", grid + "ElementType = MET_SHORT\nHeaderSize = -1\nElementDataFile = tail.raw\n");
+    const Exam e = read_exam(dir / "tail.mhd", IngestOptions{});
+    for (int v = 0; v < 12; ++v) CHECK(e.image.voxels[v] == -5.0f + v);
+    write_bytes(dir / "local.mha", grid + "ElementType = MET_SHORT\nElementDataFile = Local\n" + shorts(12, 7, false));
+    CHECK(read_exam(dir / "local.mha", IngestOptions{}).image.voxels[11] == 18.0f);
+    // 4-D, the fourth axis of size 1; the direction of axis a is row a of the 4x4 TransformMatrix
+    write_bytes(dir / "four.mha", "NDims = 4\nDimSize = 3 2 2 1\nElementType = MET_SHORT\n"
+                                  "TransformMatrix = 0 1 0 0  -1 0 0 0  0 0 1 0  0 0 0 1\nElementSpacing = 1 2 3 9\n"
+                                  "ElementDataFile = LOCAL\n" + shorts(12, 0, false));
+    const Exam f = read_exam(dir / "four.mha", IngestOptions{});
+    CHECK(f.image.grid.size == Index3{3, 2, 2});
+    CHECK(f.image.grid.direction[1][0] == 1.0);   // axis i runs along +P
+    CHECK(f.image.grid.direction[0][1] == -1.0);  // axis j along -L
+    CHECK(norm(f.image.grid.index_to_lps({1, 1, 0}) - Vec3{-2, 1, 0}) < 1e-12);
+  }
+  SECTION("LIST: one file per slice, in the order listed") {
+    write_bytes(dir / "b.raw", shorts(6, 600, false));
+    write_bytes(dir / "a.raw", shorts(6, 100, false));
+    write_bytes(dir / "list.mhd", grid + "ElementType = MET_SHORT\nElementDataFile = LIST 2D\nb.raw\n\na.raw\n");
+    const Exam e = read_exam(dir / "list.mhd", IngestOptions{});
+    CHECK(e.image.at(0, 0, 0) == 600.0f);
+    CHECK(e.image.at(2, 1, 1) == 105.0f);
+    write_bytes(dir / "short_list.mhd", grid + "ElementType = MET_SHORT\nElementDataFile = LIST\nb.raw\n");
+    CHECK_THAT(refusal(dir / "short_list.mhd"), Catch::Contains("names 1 slice files for its 2 slices"));
+  }
+  SECTION("compressed without CompressedDataSize: the rest of the file is the stream") {
+    Volume v(Grid{{4, 3, 2}, {0, 0, 0}, {1, 1, 1}, identity3()});
+    for (std::size_t i = 0; i < v.voxels.size(); ++i) v.voxels[i] = static_cast<float>(i) - 3.5f;
+    write_volume(v, dir / "z.mha");  // ITK's MetaIO writes it compressed
+    std::string bytes = test::read_file(dir / "z.mha");
+    const auto at = bytes.find("CompressedDataSize");
+    REQUIRE(at != std::string::npos);
+    bytes.erase(at, bytes.find('\n', at) + 1 - at);
+    write_bytes(dir / "z_nosize.mha", bytes);
+    CHECK(read_exam(dir / "z_nosize.mha", IngestOptions{}).image.voxels == v.voxels);
+    bytes[bytes.size() - 10] ^= 0x5a;  // a corrupt stream (the adler32 or the data)
+    write_bytes(dir / "z_corrupt.mha", bytes);
+    CHECK_THAT(refusal(dir / "z_corrupt.mha"), Catch::Contains("truncated or corrupt"));
+  }
+  SECTION("malformed headers are refused with the line or field that is wrong") {
+    const std::string tail = "ElementType = MET_SHORT\nElementDataFile = LOCAL\n" + shorts(12, 0, false);
+    const std::vector<std::pair<std::string, std::string>> cases{
+        {grid + "NDims = 3\n" + tail, "has the MetaImage field NDims twice (lines 1 and 3)"},
+        {grid + "ElementSpacing 1 1 1\n" + tail, "header line 3 that is not 'Name = Value': 'ElementSpacing 1 1 1'"},
+        {grid + "Offset = 0 0 0\nOrigin = 1 1 1\n" + tail, "has both Offset and Origin"},
+        {grid + "ElementNumberOfChannels = 3\n" + tail, "has 3 components per voxel, psmesh needs scalar voxels"},
+        {grid + "BinaryData = False\n" + tail, "stores its voxels as text (BinaryData = False)"},
+        {"NDims = 3\nDimSize = 3 2\n" + tail, "has DimSize = '3 2' (expected 3 whole numbers >= 1)"},
+        {"ObjectType = Mesh\n" + grid + tail, "is a MetaImage 'Mesh' object, not an Image"},
+        {grid + "ElementSpacing = 1 nan 1\n" + tail, "has ElementSpacing = '1 nan 1' (expected 3 finite numbers)"},
+        {grid + "TransformMatrix = 1 0 0 0 1 0 0 0\n" + tail, "has TransformMatrix = '1 0 0 0 1 0 0 0' (expected 9"},
+        {grid + "TransformMatrix = 1 0 0 0 2 0 0 0 1\n" + tail, "direction column 1 is not a unit vector"},
+        {grid + "ElementByteOrderMSB = maybe\n" + tail, "has ElementByteOrderMSB = 'maybe' (expected True or False)"},
+        {grid + "ElementType = MET_SHORT\n", "has no 'ElementDataFile = ...' line"},
+        {grid + "ElementType = MET_FLOAT_ARRAY\nElementDataFile = LOCAL\n", "has an unknown voxel type 'MET_FLOAT_ARRAY'"},
+        // what crashed, hung or misled ITK's MetaIO (fuzz/regressions/exam_mha/ holds the fuzzer's inputs)
+        {"NDims = 1e308\nDimSize = 3 2 2\n" + tail, "has NDims = '1e308' (expected a whole number from 1 to 16)"},
+        {grid + std::string(273, 'A') + " = 1\n" + tail, "whose field name 'AAAA"},
+        {grid + "ElementType = MET_SHORT\nElementDataFile = s%03d.raw 1 2 0\n", "malformed ElementDataFile pattern"},
+        {grid + "CompressedData = True\nCompressedDataSize = 1000\n" + tail, "holds 24 bytes of compressed voxel data, "
+                                                                            "its header announces 1000"},
+        {grid + "ElementType = MET_SHORT\nElementDataFile = LOCAL\n" + shorts(11, 0, false),
+         "holds 22 bytes of voxel data, its header announces 24"},
+    };
+    for (std::size_t n = 0; n < cases.size(); ++n) {
+      INFO(cases[n].first.substr(0, cases[n].first.find("ElementDataFile")));
+      const auto p = dir / ("bad" + std::to_string(n) + ".mha");
+      write_bytes(p, cases[n].first);
+      CHECK_THAT(refusal(p), Catch::Contains(cases[n].second));
+    }
+  }
+}

@@ -183,35 +183,40 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
     CHECK(n == expected.size());
   }
   SECTION("MetaImage") {
+    // Found in ITK's MetaIO, which read MetaImage files until psmesh got its own reader (read_metaimage.cpp); each is
+    // now refused by that reader's strict header parsing, most of them at the first malformed line.
     const std::map<std::string, Expected> expected{
-        // leaked inside ITK's MetaIO on the error path (suppressed in fuzz/lsan.supp); now refused before MetaIO
-        {"metaio_leak_missing_data_file.mhd", {psm::ExitCode::InputUnreadable, "malformed ElementDataFile pattern"}},
+        // MetaIO leaked on the error path of a missing data file
+        {"metaio_leak_missing_data_file.mhd", {psm::ExitCode::InputUnreadable, "ation = RAI named by"}},
         // MetaIO divided by the pattern's step 0: SIGFPE
         {"metaio_fpe_data_file_pattern_step.mha",
-         {psm::ExitCode::InputUnreadable, "malformed ElementDataFile pattern 'LOCA"}},
+         {psm::ExitCode::InputUnreadable, "header line 3 that is not 'Name = Value': 'BinaryDa-q 0 1 0'"}},
         // GetComponentSize() threw an itk::ExceptionObject out of read_image_file (ElementType unknown)
         {"itk_exception_unknown_component_type.mha", {psm::ExitCode::InvalidExam, "has an unknown voxel type"}},
-        // DimSize 4000000000 x 3 (MetaIO keeps ints: 2^31 each) overflowed Grid::voxel_count() in the header check
         // MetaIO read NDims as 1e308 and looped that many times: a hang (libFuzzer timeout)
-        {"metaio_hang_ndims_1e308.mha", {psm::ExitCode::InvalidExam, "has NDims = '1e308 3' (expected a whole number"}},
+        {"metaio_hang_ndims_1e308.mha",
+         {psm::ExitCode::InputUnreadable, "has a control character in its MetaImage header line 6"}},
+        // DimSize 4000000000 x ... (MetaIO kept ints: 2^31 each) overflowed Grid::voxel_count() in the header check
         {"ubsan_voxel_count_overflow.mha",
-         {psm::ExitCode::InvalidExam, "header announces 2147483648 x 2147483648 x 2147483648 voxels"}},
-        // "ElementDataFile = \0\0LOCAL" named the folder itself (the NUL cuts the name) and CompressedDataSize was
-        // misspelt: MetaIO asked for a 2^63-byte buffer (ASan allocation-size-too-big). Both are refused now; the
-        // compression check comes first (the NUL alone: test_bad_input.cpp)
+         {psm::ExitCode::InvalidExam, "header announces 4000000000 x 4000000000 x 4000000000 voxels (more than 2^40)"}},
+        // "ElementDataFile = \0\0LOCAL" named the folder itself: MetaIO asked for a 2^63-byte buffer
         {"asan_alloc_nul_data_file_name.mha",
-         {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
-        // the same allocation with no well-formed ElementDataFile line at all
+         {psm::ExitCode::InputUnreadable, "has a control character in its MetaImage header line 12"}},
+        // compressed, no well-formed ElementDataFile line: the same allocation
         {"asan_alloc_compressed_broken_data_file_line.mha",
-         {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
+         {psm::ExitCode::InputUnreadable, "header line 3 that is not 'Name = Value': 'BinarzData ? True'"}},
         // a 273-character field name: MetaIO strcpy()s unknown field names into a 255-byte buffer (fortify abort)
         {"metaio_abort_long_field_name.mha",
-         {psm::ExitCode::InvalidExam, "header line 3 whose field name is 273 characters long"}},
+         {psm::ExitCode::InputUnreadable, "has a control character in its MetaImage header line 3"}},
         // CompressedData = True without CompressedDataSize: MetaIO took the stream's length, -1, as the data's size
         {"asan_alloc_compressed_without_size.mha",
-         {psm::ExitCode::InputUnreadable, "has CompressedData = True but no CompressedDataSize"}},
+         {psm::ExitCode::InputUnreadable, "header line 8 that is not 'Name = Value': 'NDims CAL'"}},
         // a pattern without its step ("LIS% 2  2"): MetaIO divided by zero (SIGFPE)
-        {"metaio_fpe_pattern_without_step.mha", {psm::ExitCode::InputUnreadable, "malformed ElementDataFile pattern 'LIS%"}},
+        {"metaio_fpe_pattern_without_step.mha",
+         {psm::ExitCode::InputUnreadable, "header line 6 that is not 'Name = Value': 'ElementDataFil 1'"}},
+        // a line without '=' made MetaIO take the next line's value for it, hiding an ElementDataFile line (SIGFPE)
+        {"metaio_fpe_hidden_data_file_line.mha",
+         {psm::ExitCode::InputUnreadable, "header line 3 that is not 'Name = Value': 'BinaomicalOrielor"}},
     };
     const auto n = replay("exam_mha", expected, [&](const std::string& bytes, const fs::path& dir) {
       read(psm::fuzz::mha_input(dir, bytes));
