@@ -16,6 +16,7 @@
 #include <iostream>
 #include <mutex>
 #include <sstream>
+#include <string_view>
 #include <vector>
 
 #include "pipeline/errors.h"
@@ -103,6 +104,37 @@ class IsolatedPath {
  private:
   std::filesystem::path path_, dir_;
 };
+
+//! ITK 5.2's NrrdIO formats its error messages into a 1 KiB stack buffer (biffMsgAddVL, vsprintf), and the message
+//! about a field it cannot parse quotes the field's line: a 1000-character "encoding:" or unknown-field line smashes
+//! the stack (found by fuzz_exam_nrrd). Field lines, split at '\r' or '\n' as NrrdIO does, are limited to 400
+//! characters, ample for any real header; comments ('#') and "key:=value" lines, which it does not quote, are not.
+void check_nrrd_line_lengths(const std::filesystem::path& file, const std::filesystem::path& shown) {
+  const std::string ext = lower_extension(shown);
+  if (ext != ".nrrd" && ext != ".nhdr") return;
+  constexpr std::size_t kMaxFieldLine = 400;
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
+  int number = 0;
+  for (std::size_t read = 0; std::getline(in, line) && read < (std::size_t{1} << 24); read += line.size() + 1) {
+    ++number;
+    if (line.empty() || line == "\r") break;  // the blank line that ends the header
+    for (std::size_t b = 0; b <= line.size();) {
+      std::size_t e = line.find('\r', b);
+      if (e == std::string::npos) e = line.size();
+      const std::string_view piece = std::string_view(line).substr(b, e - b);
+      if (piece.size() > kMaxFieldLine && piece.front() != '#' && piece.find(":=") == std::string_view::npos) {
+        std::string head(piece.substr(0, 40));
+        for (char& c : head)
+          if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
+        throw IoError("exam " + shown.string() + " has an NRRD header line " + std::to_string(number) + " of " +
+                      std::to_string(piece.size()) + " characters (at most " + std::to_string(kMaxFieldLine) +
+                      " outside comments and key:=value lines): '" + head + "...'");
+      }
+      b = e + 1;
+    }
+  }
+}
 
 //! ITK's NRRD reader replaces a "nan" (unknown) spacing by 1 mm and reads on, which would put the organ in the wrong
 //! place; psmesh refuses unknown, zero or negative spacings and zero-length space directions.
@@ -217,6 +249,7 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
     throw IoError(std::string(what) + " is not a readable NIfTI, NRRD or MetaImage file (" + lower_extension(shown) +
                   "): " + shown.string());
   io->SetFileName(file.string());
+  check_nrrd_line_lengths(file, shown);
   check_nrrd_spacing(file, shown);
   check_nifti_geometry(file, shown);
   try {

@@ -251,3 +251,18 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
     }
   }
 }
+
+TEST_CASE("NRRD: a field line over 400 characters is refused before ITK's NrrdIO sees it (it overflows a 1 KiB "
+          "buffer quoting it), long comments and key:=value lines are read",
+          "[formats]") {
+  const auto dir = test::fresh_dir("formats_nrrd_lines");
+  const std::string data(4 * 4 * 4 * 2, '\0');
+  const std::string head = "NRRD0004\ntype: int16\ndimension: 3\nsizes: 4 4 4\nendian: little\n";
+  write_bytes(dir / "long_notes.nrrd", head + "# " + std::string(5000, 'c') + "\nnote:=" + std::string(5000, 'v') +
+                                           "\nencoding: raw\n\n" + data);
+  CHECK(read_exam(dir / "long_notes.nrrd", IngestOptions{}).image.grid.size == Index3{4, 4, 4});
+  write_bytes(dir / "long_field.nrrd", head + "encoding: " + std::string(1000, 't') + "\n\n" + data);
+  CHECK_THAT(refusal(dir / "long_field.nrrd"),
+             Catch::Contains("has an NRRD header line 6 of 1010 characters (at most 400 outside comments and key:=value "
+                             "lines): 'encoding: tttt"));
+}

@@ -176,6 +176,9 @@ TEST_CASE("fuzz regressions: exam files", "[fuzz][exam]") {
         // 3037000500 x 3037000500 x 1 overflowed Grid::voxel_count() in the header check (UBSan), then the allocation
         {"ubsan_voxel_count_overflow.nrrd",
          {psm::ExitCode::InvalidExam, "header announces 3037000500 x 3037000500 x 1 voxels (more than 2^40)"}},
+        // NrrdIO quoted this 1228-character field line into its 1 KiB error buffer: stack smashing (abort)
+        {"nrrdio_stack_smash_long_field_line.nrrd",
+         {psm::ExitCode::InputUnreadable, "has an NRRD header line 3 of 1228 characters (at most 400"}},
     };
     const auto n = replay("exam_nrrd", expected, [&](const std::string& bytes, const fs::path& dir) {
       read(psm::fuzz::nrrd_input(dir, bytes));
