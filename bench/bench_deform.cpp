@@ -297,6 +297,7 @@ BENCHMARK(BM_Deform4Spheres)
 BENCHMARK(BM_Deform1Sphere)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
 
 int main(int argc, char** argv) {
+  psm::tune_allocator();  // as psmesh main() does
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

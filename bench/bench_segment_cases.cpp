@@ -18,6 +18,7 @@
 
 #include <unistd.h>
 
+#include "pipeline/resources.h"
 #include "bench/real_cases.h"
 #include "stages/evaluate/metrics.h"
 #include "stages/ingest/read_exam.h"
@@ -32,6 +33,7 @@ using bench::shell_quote;
 }  // namespace
 
 int main(int argc, char** argv) {
+  psm::tune_allocator();  // as psmesh main() does
   fs::path data = PSMESH_DATA_DIR;
   std::string organ = "liver", json_out;
   std::vector<std::string> sets;

@@ -7,6 +7,7 @@
 #include "pipeline/cli/commands.h"
 #include "pipeline/cli/slicer_module.h"
 #include "pipeline/errors.h"
+#include "pipeline/resources.h"
 #include "pipeline/text.h"
 #include "psmesh/version.h"
 #include "stages/evaluate/evaluate_cases.h"
@@ -172,6 +173,7 @@ int slicer_main(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  tune_allocator();
   if ((argc == 2 && std::string(argv[1]) == "--xml") || is_slicer_invocation(argc, argv))
     return slicer_main(argc, argv);
   CLI::App app{"psmesh " PSMESH_VERSION
