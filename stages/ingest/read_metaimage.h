@@ -28,8 +28,8 @@ struct MetaImageHeader {
   std::int64_t compressed_size = -1;  //!< CompressedDataSize, -1 when absent (the rest of the data file)
   std::int64_t header_size = 0;       //!< HeaderSize: bytes skipped in each data file, -1: data at the file's end
   std::string data_file;              //!< ElementDataFile's value
-  std::uint64_t header_bytes = 0;     //!< bytes up to and including the ElementDataFile line
-  std::vector<std::string> list_files;  //!< "ElementDataFile = LIST": one file per slice, the lines that follow
+  std::uint64_t header_bytes = 0;     //!< bytes up to and including the ElementDataFile line (a LIST of slice
+                                      //!< files follows it)
 };
 
 //! Parses the header at the start of `text` (the file's first bytes). `shown` names the file in messages.
