@@ -202,6 +202,8 @@ std::string validation_section(const RunReport& run) {
       {"mean edge (mm)", {"validation", "mean_edge_mm"}},
       {"longest edge (mm)", {"validation", "max_edge_mm"}},
       {"volume of the partial meshes (mL)", {"partial_meshes_volume_ml"}},
+      {"contact gap between them (mL)", {"contact_gap", "volume_ml"}},
+      {"volume vs partial meshes + gap (%)", {"volume_vs_parts_and_gap_pct"}},
       {"max distance to the partial meshes (mm)", {"distance_to_partial_meshes_mm", "max"}},
       {"max distance from the partial meshes (mm)", {"distance_from_partial_meshes_max_mm"}},
       {"problems", {"validation", "problems"}},

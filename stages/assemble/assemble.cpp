@@ -212,6 +212,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     for (auto s : p.is_static) r.static_vertices += s != 0;
     r.partial_volume_sum_mm3 += enclosed_volume_mm3({"", p.vertices_lps_mm, p.triangles});
   }
+  r.contact_gap = contact_gap(meshes);
   std::string reasons;
   // Each path's reason, cut at 400 characters (a stitch reason lists every unpaired loop).
   auto note = [&](const char* path, const std::string& why) {

@@ -16,6 +16,7 @@
 
 #include "pipeline/mesh.h"
 #include "stages/assemble/assemble_options.h"
+#include "stages/assemble/contact_gap.h"
 #include "stages/assemble/mesh_checks.h"
 #include "stages/segment/deform.h"
 
@@ -44,6 +45,7 @@ struct AssembleResult {
   DihedralStats dihedral;                //!< seam vs rest, on the final surface
   double volume_mm3 = 0.0;               //!< enclosed by the surface
   double partial_volume_sum_mm3 = 0.0;   //!< sum of the partial meshes' volumes (they do not overlap)
+  ContactGap contact_gap;                //!< between the partial meshes: what any single surface adds to their sum
   double wall_s = 0.0;
 };
 

@@ -91,6 +91,13 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
                       {"vertices", r.surface.vertices_lps_mm.size()},
                       {"volume_ml", r.volume_mm3 / 1000.0},
                       {"partial_meshes_volume_ml", partial_ml},
+                      {"contact_gap", {{"volume_ml", r.contact_gap.volume_mm3 / 1000.0},
+                                       {"median_mm", r.contact_gap.median_mm},
+                                       {"max_mm", r.contact_gap.max_mm},
+                                       {"static_vertices", r.contact_gap.static_vertices}}},
+                      {"volume_vs_parts_and_gap_pct",
+                       100.0 * (r.volume_mm3 - r.partial_volume_sum_mm3 - r.contact_gap.volume_mm3) /
+                           (r.partial_volume_sum_mm3 + r.contact_gap.volume_mm3)},
                       {"distance_to_partial_meshes_mm", {{"max", to_parts.max_mm}, {"mean", to_parts.mean_mm}}},
                       {"distance_from_partial_meshes_max_mm", back_mm},
                       {"seam_dihedral_deg", {{"seam_median", r.dihedral.seam_median_deg},

@@ -343,6 +343,7 @@ TEST_CASE("assemble: every contact fixture gives one valid surface close to its 
       for (const PartialMesh& m : parts) sum += signed_volume(m.vertices_lps_mm, m.triangles);
       const double gap = gap_band_mm3(parts);
       const double reference = sum + gap;
+      CHECK(r.contact_gap.volume_mm3 == Approx(gap).epsilon(1e-9));  // the stage's own measure, for report.json
       std::vector<std::pair<const std::vector<Vec3>*, const std::vector<Triangle>*>> all;
       for (const PartialMesh& m : parts) all.push_back({&m.vertices_lps_mm, &m.triangles});
       const CMesh pm = cgal_mesh(all);
@@ -395,6 +396,25 @@ TEST_CASE("assemble: every contact fixture gives one valid surface close to its 
       if (name == "three_junction" || name == "four" || name == "eight") CHECK(r.junction_holes > 0);
     }
   }
+}
+
+TEST_CASE("assemble: the contact gap of two facing unit squares 0.5 mm apart is 0.5 mm3", "[assemble]") {
+  // Square A in z = 0 (two triangles, all four corners static), square B above it in z = 0.5, one corner static. Every
+  // static corner of A is 0.5 from B: A gives 1/2 x (area 1) x 0.5 = 0.25. B's static corner has a third of its two
+  // faces' area (1/3) and is 0.5 from A: 1/2 x 1/3 x 0.5 = 1/12.
+  PartialMesh a{{{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}}, {{0, 1, 2}, {0, 2, 3}}, {1, 1, 1, 1}};
+  PartialMesh b{{{0, 0, 0.5}, {1, 0, 0.5}, {1, 1, 0.5}, {0, 1, 0.5}}, {{0, 2, 1}, {0, 3, 2}}, {1, 0, 0, 0}};
+  const ContactGap g = contact_gap({a, b});
+  CHECK(g.volume_mm3 == Approx(0.25 + 1.0 / 12));
+  CHECK(g.static_vertices == 5);
+  CHECK(g.median_mm == Approx(0.5));
+  CHECK(g.max_mm == Approx(0.5));
+  // B's corner 0 moved up to z = 1.5 over A's corner 0: it is 1.5 from A, the largest distance.
+  b.vertices_lps_mm[0] = {0, 0, 1.5};
+  CHECK(contact_gap({a, b}).max_mm == Approx(1.5));
+  CHECK(contact_gap({a}).volume_mm3 == 0.0);  // one mesh: no other to face
+  a.is_static.pop_back();
+  CHECK_THROWS_WITH(contact_gap({a, b}), Catch::Contains("mesh 0 has 3 static flags for 4 vertices"));
 }
 
 TEST_CASE("assemble: seam relaxation lowers the seam's dihedral angles", "[assemble]") {

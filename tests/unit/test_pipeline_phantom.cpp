@@ -33,7 +33,9 @@ TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet m
   const auto& organ = report.at("stages")[3].at("metrics").at("organs")[0];
   WARN("phantom liver surface: path " << organ.at("path") << ", " << organ.at("triangles") << " triangles, "
                                       << organ.at("volume_ml") << " mL vs partial meshes "
-                                      << organ.at("partial_meshes_volume_ml") << " mL, distance to them max "
+                                      << organ.at("partial_meshes_volume_ml") << " mL + contact gap "
+                                      << organ.at("contact_gap").at("volume_ml") << " mL ("
+                                      << organ.at("volume_vs_parts_and_gap_pct") << " %), distance to them max "
                                       << organ.at("distance_to_partial_meshes_mm").at("max") << " mm");
 
   // The surface, read back: a valid organ surface by the validation module and by CGAL directly.
@@ -55,6 +57,10 @@ TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet m
   for (const SurfaceMesh& p : parts) parts_ml += enclosed_volume_mm3(p) / 1000.0;
   CHECK(surface_ml > parts_ml);            // the seams between the meshes are filled
   CHECK(surface_ml < 1.08 * parts_ml);
+  // Four touching spheres: their static vertices stop short of each other, a gap the surface has to enclose.
+  const double gap_ml = organ.at("contact_gap").at("volume_ml").get<double>();
+  CHECK(gap_ml > 0.0);
+  CHECK(gap_ml < surface_ml - parts_ml);
 
   // The tet mesh, read back from Gmsh 2.2: no inverted or flat element, radius-edge within 2, volume = surface's.
   const TetMesh tets = read_msh22(out / "tet" / "liver.msh");

@@ -1,0 +1,81 @@
+// The contact gap of an organ's partial meshes; see contact_gap.h.
+#include "stages/assemble/contact_gap.h"
+
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/AABB_triangle_primitive.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "pipeline/errors.h"
+
+namespace psm {
+namespace {
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Primitive = CGAL::AABB_triangle_primitive<K, std::vector<K::Triangle_3>::const_iterator>;
+using Tree = CGAL::AABB_tree<CGAL::AABB_traits<K, Primitive>>;
+
+K::Point_3 point(const Vec3& p) { return {p[0], p[1], p[2]}; }
+
+}  // namespace
+
+ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const PartialMesh& p = meshes[m];
+    if (p.is_static.size() != p.vertices_lps_mm.size())
+      throw InvalidInput("contact_gap: mesh " + std::to_string(m) + " has " + std::to_string(p.is_static.size()) +
+                         " static flags for " + std::to_string(p.vertices_lps_mm.size()) + " vertices");
+    for (const Triangle& t : p.triangles)
+      for (std::int32_t v : t)
+        if (v < 0 || static_cast<std::size_t>(v) >= p.vertices_lps_mm.size())
+          throw InvalidInput("contact_gap: mesh " + std::to_string(m) + ": vertex index " + std::to_string(v) +
+                             " out of range");
+  }
+  ContactGap g;
+  std::vector<double> distances;
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const PartialMesh& p = meshes[m];
+    if (std::none_of(p.is_static.begin(), p.is_static.end(), [](std::uint8_t s) { return s != 0; })) continue;
+    std::vector<K::Triangle_3> others;
+    for (std::size_t o = 0; o < meshes.size(); ++o) {
+      if (o == m) continue;
+      const auto& q = meshes[o].vertices_lps_mm;
+      for (const Triangle& t : meshes[o].triangles) {
+        K::Triangle_3 tri(point(q[static_cast<std::size_t>(t[0])]), point(q[static_cast<std::size_t>(t[1])]),
+                          point(q[static_cast<std::size_t>(t[2])]));
+        if (!tri.is_degenerate()) others.push_back(tri);
+      }
+    }
+    if (others.empty()) continue;
+    Tree tree(others.begin(), others.end());
+    tree.accelerate_distance_queries();
+    std::vector<double> area(p.vertices_lps_mm.size(), 0.0);
+    for (const Triangle& t : p.triangles) {
+      const Vec3& a = p.vertices_lps_mm[static_cast<std::size_t>(t[0])];
+      const double third = norm(cross(p.vertices_lps_mm[static_cast<std::size_t>(t[1])] - a,
+                                      p.vertices_lps_mm[static_cast<std::size_t>(t[2])] - a)) /
+                           6.0;
+      for (std::int32_t v : t) area[static_cast<std::size_t>(v)] += third;
+    }
+    for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v) {
+      if (!p.is_static[v]) continue;
+      const double d = std::sqrt(tree.squared_distance(point(p.vertices_lps_mm[v])));
+      g.volume_mm3 += 0.5 * area[v] * d;
+      distances.push_back(d);
+    }
+  }
+  g.static_vertices = static_cast<std::int64_t>(distances.size());
+  if (!distances.empty()) {
+    std::sort(distances.begin(), distances.end());
+    const std::size_t n = distances.size();
+    g.median_mm = n % 2 ? distances[n / 2] : 0.5 * (distances[n / 2 - 1] + distances[n / 2]);
+    g.max_mm = distances.back();
+  }
+  return g;
+}
+
+}  // namespace psm

@@ -1,0 +1,26 @@
+#pragma once
+// The gap between the touching partial meshes of one organ. Static vertices freeze where two meshes meet, a little
+// short of each other, so any single surface of the organ also encloses the gap between them: its volume is the
+// reference for how much volume assembling adds (report.json: contact_gap_ml, volume_vs_parts_and_gap_pct).
+#include <cstdint>
+#include <vector>
+
+#include "stages/assemble/assemble_options.h"
+
+namespace psm {
+
+struct ContactGap {
+  //! Over the static vertices of every mesh: the vertex's area (a third of its faces') times its distance to the
+  //! nearest other mesh of the organ, halved (both sides of a contact count the same gap).
+  double volume_mm3 = 0.0;
+  double median_mm = 0.0;  //!< median distance of a static vertex to the nearest other mesh (0 without statics)
+  double max_mm = 0.0;     //!< largest such distance
+  std::int64_t static_vertices = 0;
+};
+
+//! The contact gap of `meshes` (exact closest points on the other meshes' triangles, CGAL AABB tree). A single mesh,
+//! or meshes without static vertices, have none. \throw psm::InvalidInput when a mesh's flags or indices do not fit
+//! its vertices.
+ContactGap contact_gap(const std::vector<PartialMesh>& meshes);
+
+}  // namespace psm
