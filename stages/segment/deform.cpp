@@ -418,6 +418,8 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
   }
 
   std::vector<MeshRun> runs(seeds.size());
+  // One Laplacian structure (L, L^T L: the sphere's connectivity) shared by every mesh's solver.
+  const std::shared_ptr<const LaplacianStructure> laplacian = laplacian_structure(sphere.neighbours);
   for (std::size_t m = 0; m < seeds.size(); ++m) {
     MeshRun& r = runs[m];
     r.organ = seeds[m].organ;
@@ -429,7 +431,7 @@ DeformResult deform(const Volume& volume, const std::vector<SphereSeed>& seeds, 
     r.frozen.assign(r.positions.size(), 0);
     r.self_strikes.assign(r.positions.size(), 0);
     r.labels.assign(r.positions.size(), VertexLabel::Free);
-    r.solver.emplace(sphere.neighbours, options.laplacian);
+    r.solver.emplace(laplacian, options.laplacian);
   }
 
   const int threads = resolve_threads(options.iteration.threads, static_cast<std::int64_t>(runs.size()));

@@ -646,8 +646,15 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
       for (std::int32_t k = first[m][vs]; k < first[m][vs + 1]; ++k) active[m][static_cast<std::size_t>(fan[m][k])] = 1;
     }
   };
+  // First round: the triangles with a moved vertex. A pair of two unmoved triangles lies at `before`, which is
+  // intersection-free (each call leaves it so), so it need not be tested; when every triangle moved, none is skipped.
+  bool all_moved = true;
+  for (std::size_t m = 0; m < before.size(); ++m) {
+    active[m].assign(before[m].triangles.size(), 0);
+    for (std::size_t t = 0; t < active[m].size(); ++t) all_moved &= (active[m][t] = any_moved(m, t)) != 0;
+  }
   for (bool first_round = true;; first_round = false) {
-    const IntersectionQueryResult found = detect(s, current, query, first_round ? nullptr : &active);
+    const IntersectionQueryResult found = detect(s, current, query, first_round && all_moved ? nullptr : &active);
     if (first_round) result.pairs_found_first_round = static_cast<std::int64_t>(found.pairs.size());
     if (found.pairs.empty()) break;
     ++result.rounds;

@@ -112,14 +112,16 @@ struct GuardResult {
 };
 
 //! Makes `after` intersection-free by reverting vertices to `before`. Each round finds the intersecting pairs (the
-//! first round all of them, later rounds those with a triangle incident to a vertex reverted in the previous round,
-//! which is exact: nothing else moved) and sets every vertex of both triangles of each pair back to its `before`
-//! position. Deterministic, independent of options.threads; `workspace` as in find_intersecting_triangles.
-//! Terminates because every round reverts a vertex or throws. `before[m]` gives mesh m's triangles and its positions
-//! at the start of the iteration, which must be clean; its spans must not alias `after`.
+//! first round those with a triangle that has a moved vertex, later rounds those with a triangle incident to a vertex
+//! reverted in the previous round; both exact, as a pair of unmoved triangles lies at `before`, which is clean) and
+//! sets every vertex of both triangles of each pair back to its `before` position. Deterministic, independent of
+//! options.threads; `workspace` as in find_intersecting_triangles. Terminates because every round reverts a vertex or
+//! throws. `before[m]` gives mesh m's triangles and its positions at the start of the iteration, which must be clean;
+//! its spans must not alias `after`. Pairs of unmoved triangles are never tested, so an unclean `before` is only
+//! noticed where a reverted triangle meets it.
 //! \throw psm::InvalidInput as find_intersecting_triangles, or when the number of meshes or of a mesh's positions in
-//! `after` differs from `before`. \throw psm::InternalError when `before` is not clean: a pair intersects with all
-//! its vertices at their `before` positions (the message names it).
+//! `after` differs from `before`. \throw psm::InternalError when a pair found intersects with all its vertices at
+//! their `before` positions (the message names it): `before` was not clean.
 GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector<std::vector<Vec3>>& after,
                                const GuardOptions& options = {}, GuardWorkspace* workspace = nullptr);
 

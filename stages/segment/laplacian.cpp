@@ -441,14 +441,57 @@ std::vector<Vec3> relax_tangentially(const std::vector<std::array<std::int32_t, 
   return out;
 }
 
-struct LaplacianSolver::Impl {
+struct LaplacianStructure {
   int n = 0;
-  LaplacianOptions options;
   Adjacency sym;  //!< symmetric neighbour lists, for components and hop distances
   std::vector<int> component;
   int component_count = 0;
-  SpMat L, Lt, LtL, A;
+  SpMat L, Lt, LtL;
   std::vector<Eigen::Index> diagonal_offset;  //!< per vertex: index of (i, i) in LtL's / A's value array
+
+  explicit LaplacianStructure(const Adjacency& adj) : n(static_cast<int>(adj.size())) {
+    validate_adjacency(adj, "LaplacianSolver");
+    sym = symmetrised(adj);
+    component_count = label_components(sym, component);
+    std::vector<Eigen::Triplet<double>> triplets;
+    for (int i = 0; i < n; ++i) {
+      triplets.emplace_back(i, i, -1.0);
+      const double w = 1.0 / static_cast<double>(adj[i].size());
+      for (std::int32_t j : adj[i]) triplets.emplace_back(i, j, w);  // duplicates sum, as in the delta formula
+    }
+    L.resize(n, n);
+    L.setFromTriplets(triplets.begin(), triplets.end());
+    Lt = L.transpose();
+    // Exact cancellations dropped, in place: the pattern is fixed from here on. (Assigning the pruned() view instead
+    // inserts entry by entry with reallocations, a third of the construction's time for a side-32 sphere.)
+    LtL = Lt * L;
+    LtL.prune(0.0, 0.0);
+    LtL.makeCompressed();
+    diagonal_offset.assign(n, -1);
+    for (int c = 0; c < n; ++c)
+      for (Eigen::Index k = LtL.outerIndexPtr()[c]; k < LtL.outerIndexPtr()[c + 1]; ++k)
+        if (LtL.innerIndexPtr()[k] == c) diagonal_offset[c] = k;
+    for (int c = 0; c < n; ++c)  // (L^T L)_ii = sum_k L_ki^2 >= L_ii^2 = 1: always structurally present
+      if (diagonal_offset[c] < 0)
+        throw InternalError("LaplacianSolver: L^T L lacks diagonal entry " + std::to_string(c));
+  }
+};
+
+std::shared_ptr<const LaplacianStructure> laplacian_structure(
+    const std::vector<std::array<std::int32_t, 4>>& neighbours) {
+  return std::make_shared<const LaplacianStructure>(to_adjacency(neighbours));
+}
+
+struct LaplacianSolver::Impl {
+  std::shared_ptr<const LaplacianStructure> st;
+  int n = 0;
+  LaplacianOptions options;
+  const Adjacency& sym;
+  const std::vector<int>& component;
+  int component_count = 0;
+  const SpMat &L, &Lt, &LtL;
+  const std::vector<Eigen::Index>& diagonal_offset;
+  SpMat A;  //!< L^T L + the constraint weights: this solver's own
   Eigen::SimplicialLDLT<SpMat> ldlt;
   bool ldlt_analysed = false;
   std::unique_ptr<Eigen::CholmodSupernodalLLT<SpMat>> cholmod;
@@ -456,8 +499,17 @@ struct LaplacianSolver::Impl {
   std::unique_ptr<Deflation> deflation;  //!< built at the first solve that needs it
   LaplacianSolveReport report;
 
-  Impl(const Adjacency& adj, const LaplacianOptions& opts) : n(static_cast<int>(adj.size())), options(opts) {
-    validate_adjacency(adj, "LaplacianSolver");
+  Impl(std::shared_ptr<const LaplacianStructure> structure, const LaplacianOptions& opts)
+      : st(std::move(structure)),
+        n(st->n),
+        options(opts),
+        sym(st->sym),
+        component(st->component),
+        component_count(st->component_count),
+        L(st->L),
+        Lt(st->Lt),
+        LtL(st->LtL),
+        diagonal_offset(st->diagonal_offset) {
     auto require = [](bool ok, const char* what, double value) {
       if (!ok) throw InvalidInput(std::string("LaplacianSolver: ") + what + ", got " + std::to_string(value));
     };
@@ -471,26 +523,6 @@ struct LaplacianSolver::Impl {
     require(o.method == LaplacianMethod::direct_ldlt || o.method == LaplacianMethod::direct_cholmod ||
                 o.method == LaplacianMethod::cg_warm,
             "unknown method", static_cast<int>(o.method));
-    sym = symmetrised(adj);
-    component_count = label_components(sym, component);
-    std::vector<Eigen::Triplet<double>> triplets;
-    for (int i = 0; i < n; ++i) {
-      triplets.emplace_back(i, i, -1.0);
-      const double w = 1.0 / static_cast<double>(adj[i].size());
-      for (std::int32_t j : adj[i]) triplets.emplace_back(i, j, w);  // duplicates sum, as in the delta formula
-    }
-    L.resize(n, n);
-    L.setFromTriplets(triplets.begin(), triplets.end());
-    Lt = L.transpose();
-    LtL = (Lt * L).pruned(0.0, 0.0);  // drop exact cancellations; the pattern is fixed from here on
-    LtL.makeCompressed();
-    diagonal_offset.assign(n, -1);
-    for (int c = 0; c < n; ++c)
-      for (Eigen::Index k = LtL.outerIndexPtr()[c]; k < LtL.outerIndexPtr()[c + 1]; ++k)
-        if (LtL.innerIndexPtr()[k] == c) diagonal_offset[c] = k;
-    for (int c = 0; c < n; ++c)  // (L^T L)_ii = sum_k L_ki^2 >= L_ii^2 = 1: always structurally present
-      if (diagonal_offset[c] < 0)
-        throw InternalError("LaplacianSolver: L^T L lacks diagonal entry " + std::to_string(c));
     A = LtL;
     if (o.method == LaplacianMethod::direct_cholmod) {
       cholmod = std::make_unique<Eigen::CholmodSupernodalLLT<SpMat>>();
@@ -546,10 +578,13 @@ struct LaplacianSolver::Impl {
 
 LaplacianSolver::LaplacianSolver(const std::vector<std::array<std::int32_t, 4>>& neighbours,
                                  const LaplacianOptions& options)
-    : impl_(std::make_unique<Impl>(to_adjacency(neighbours), options)) {}
+    : impl_(std::make_unique<Impl>(laplacian_structure(neighbours), options)) {}
 LaplacianSolver::LaplacianSolver(const std::vector<std::vector<std::int32_t>>& neighbours,
                                  const LaplacianOptions& options)
-    : impl_(std::make_unique<Impl>(neighbours, options)) {}
+    : impl_(std::make_unique<Impl>(std::make_shared<const LaplacianStructure>(neighbours), options)) {}
+LaplacianSolver::LaplacianSolver(std::shared_ptr<const LaplacianStructure> structure, const LaplacianOptions& options)
+    : impl_(structure ? std::make_unique<Impl>(std::move(structure), options)
+                      : throw InvalidInput("LaplacianSolver: no structure")) {}
 LaplacianSolver::~LaplacianSolver() = default;
 LaplacianSolver::LaplacianSolver(LaplacianSolver&&) noexcept = default;
 LaplacianSolver& LaplacianSolver::operator=(LaplacianSolver&&) noexcept = default;

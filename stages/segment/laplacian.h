@@ -137,6 +137,15 @@ struct LaplacianSolveReport {
 //! Least-squares Laplacian deformation over a fixed connectivity. Construct once per mesh (builds L, L^T L and, for
 //! the direct methods, the symbolic factorisation), then call solve() every iteration. One object per sphere;
 //! solve() is not reentrant. No threads of its own (CHOLMOD may use OpenMP inside, deterministically).
+//! The fixed part of a mesh's Laplacian system (L, L^T, L^T L and its pattern, connected components), built once
+//! per connectivity and shared, read-only, by every LaplacianSolver of meshes with that connectivity (e.g. the
+//! spheres of one deform() call). Opaque.
+struct LaplacianStructure;
+
+//! \throw psm::InvalidInput on bad neighbour lists (see laplacian_coordinates).
+std::shared_ptr<const LaplacianStructure> laplacian_structure(
+    const std::vector<std::array<std::int32_t, 4>>& neighbours);
+
 class LaplacianSolver {
  public:
   //! \throw psm::InvalidInput on bad neighbour lists (see laplacian_coordinates) or options.
@@ -144,6 +153,9 @@ class LaplacianSolver {
                            const LaplacianOptions& options = {});
   explicit LaplacianSolver(const std::vector<std::vector<std::int32_t>>& neighbours,
                            const LaplacianOptions& options = {});
+  //! On a shared structure (solving gives the same results as a solver built from the neighbour lists).
+  //! \throw psm::InvalidInput on a null structure or bad options.
+  explicit LaplacianSolver(std::shared_ptr<const LaplacianStructure> structure, const LaplacianOptions& options = {});
   ~LaplacianSolver();
   LaplacianSolver(LaplacianSolver&&) noexcept;
   LaplacianSolver& operator=(LaplacianSolver&&) noexcept;

@@ -169,9 +169,12 @@ void build_triangles(const CellIndex& cells, QuadSphere& s) {
           const Vec3 d = to_vec(c) - to_vec(g);
           return std::atan2(dot(d, t2), dot(d, t1));
         };
-        std::sort(around.begin(), around.end(), [&](const ICoord& p, const ICoord& q) { return angle(p) < angle(q); });
+        std::vector<std::pair<double, ICoord>> by_angle;  // each angle computed once (atan2 dominated the build)
+        for (const ICoord& c : around) by_angle.emplace_back(angle(c), c);
+        std::sort(by_angle.begin(), by_angle.end(),
+                  [](const auto& p, const auto& q) { return p.first < q.first; });
         std::vector<std::int32_t> ids;
-        for (const auto& c : around) ids.push_back(cells.id(c));
+        for (const auto& [a, c] : by_angle) ids.push_back(cells.id(c));
         if (ids.size() == 3) {
           s.triangles.push_back({ids[0], ids[1], ids[2]});
         } else if (ids.size() == 4) {

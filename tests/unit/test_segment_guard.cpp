@@ -385,8 +385,35 @@ TEST_CASE("guard: revert_until_clean throws InternalError when before is not cle
   for (Vec3& p : after[0]) p = p + Vec3{-0.1, 0, 0};
   REQUIRE_THROWS_AS(revert_until_clean(views(before), after), InternalError);
   after = {before[0].pos, before[1].pos};
+  for (Vec3& p : after[1]) p = p + Vec3{0, 0, 0.01};  // mesh 1 moves a little: its reverts lead back to the overlap
   REQUIRE_THROWS_WITH(revert_until_clean(views(before), after),
                       Catch::Contains("before the step is not intersection-free") && Catch::Contains("mesh 1"));
+  // Nothing moved: no triangle is tested (pairs of unmoved triangles lie at `before`, trusted clean), `after` stays.
+  after = {before[0].pos, before[1].pos};
+  const GuardResult r = revert_until_clean(views(before), after);
+  CHECK(r.rounds == 0);
+  CHECK(r.pairs_found_first_round == 0);
+}
+
+TEST_CASE("guard: pairs of unmoved triangles are skipped without changing what is reverted", "[guard]") {
+  // Two spheres that touch after a step: mesh 0 moves toward mesh 1, which stays. The first round tests only pairs
+  // with a triangle of mesh 0 (every triangle of mesh 1 is unmoved), and the reverts equal those of the same step
+  // given as a full search over all pairs by find_intersecting_triangles.
+  const QuadSphere s = make_quad_sphere(6);
+  const std::vector<Mesh> before = {sphere(s, {0, 0, 0}, 10), sphere(s, {20.5, 0, 0}, 10)};
+  std::vector<std::vector<Vec3>> after = {before[0].pos, before[1].pos};
+  for (Vec3& p : after[0]) p = p + Vec3{1.0, 0, 0};
+  std::vector<Mesh> moved = before;
+  moved[0].pos = after[0];
+  const std::vector<TrianglePair> all = find(moved);
+  REQUIRE_FALSE(all.empty());
+  const GuardResult r = revert_until_clean(views(before), after);
+  CHECK(r.pairs_found_first_round == static_cast<std::int64_t>(all.size()));
+  CHECK(r.rounds >= 1);
+  CHECK_FALSE(r.reverted[0].empty());
+  CHECK(r.reverted[1].empty());  // mesh 1 did not move: nothing of it to revert
+  moved[0].pos = after[0];
+  CHECK(find(moved).empty());
 }
 
 TEST_CASE("guard: bad input is rejected with the offending value", "[guard]") {

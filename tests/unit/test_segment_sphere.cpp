@@ -585,6 +585,27 @@ TEST_CASE("laplacian solve: cg_warm without a guess is the direct solve; results
   }
 }
 
+TEST_CASE("laplacian solve: solvers sharing one structure give the results of solvers of their own", "[segment]") {
+  const QuadSphere s = make_quad_sphere(24);
+  const std::shared_ptr<const LaplacianStructure> shared = laplacian_structure(s.neighbours);
+  for (LaplacianMethod method : {LaplacianMethod::cg_warm, LaplacianMethod::direct_ldlt, LaplacianMethod::direct_cholmod}) {
+    CAPTURE(static_cast<int>(method));
+    LaplacianSolver a(shared, {.method = method}), b(shared, {.method = method});  // one structure, two solvers
+    LaplacianSolver own(s.neighbours, {.method = method});
+    for (std::string kind : {"r70", "cap"}) {
+      CAPTURE(kind);
+      const SolverCase c = solver_case(s, kind);
+      const auto reference = own.solve(c.delta, c.current, &c.positions);
+      const auto x = a.solve(c.delta, c.current, &c.positions);
+      b.solve(c.delta, c.previous, &reference);  // the other solver's state does not leak into a's
+      CHECK(max_dist(x, reference) == 0.0);
+      CHECK(max_dist(a.solve(c.delta, c.current, &c.positions), reference) == 0.0);
+    }
+  }
+  CHECK_THROWS_WITH(LaplacianSolver(std::shared_ptr<const LaplacianStructure>{}), Catch::Contains("no structure"));
+  CHECK_THROWS_AS(laplacian_structure({}), InvalidInput);
+}
+
 TEST_CASE("laplacian solve: a warm start at the exact solution returns it at once", "[segment]") {
   for (int side : {8, 24}) {
     const QuadSphere s = make_quad_sphere(side);
