@@ -273,6 +273,9 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     for (double& c : closing_voxels) c *= options.mask_closing_voxels * options.voxel_mm;
     return MaskSurfaceOptions{.voxel_mm = options.mask_voxel_rel * options.voxel_mm,
                               .seam_gap_mm = options.mask_seam_gap_voxels * options.voxel_mm,
+                              .seam_anchor_mm = options.mask_seam_anchor_voxels < 0.0
+                                                    ? -1.0
+                                                    : options.mask_seam_anchor_voxels * options.voxel_mm,
                               .facet_size_rel = 1.0 / options.mask_voxel_rel,       // facets about one work voxel
                               .facet_distance_rel = 0.25 / options.mask_voxel_rel,  // a quarter voxel from the level
                               .closing_candidates_mm = std::move(closing_voxels),

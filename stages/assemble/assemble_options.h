@@ -60,6 +60,14 @@ struct AssembleOptions {
   double mask_voxel_rel = 0.5;
   double mask_seam_gap_voxels = 3.0;
   double mask_closing_voxels = 1.5;
+  //! Mask fallback: >= 0 limits the seam fill to within (mask_seam_gap_voxels + this) voxels of the static vertices
+  //! of two meshes, so it fills the gaps between contact patches but not the open creases beyond their rims
+  //! (MaskSurfaceOptions::seam_anchor_mm); < 0 = the seam fill wherever two meshes are close. With 0 instead of off
+  //! (2026-12-23, one run each), the volume against the partial meshes plus their contact gap: phantom +1.65 ->
+  //! +0.91 %, CT +7.9 -> +5.9 %, MR01/02/03/05 +3.4/3.5/3.7/5.7 -> +2.7/3.1/3.6/5.3 %; the largest distance to the
+  //! partial meshes dropped on five of six (e.g. MR01 4.5 -> 3.5 mm; MR02 5.14 -> 5.18 mm); the surface masks' Dice
+  //! moved by -0.003 to +0.004.
+  double mask_seam_anchor_voxels = 0.0;
   //! Mask fallback (snap_to_parts.h): the reconstructed surface is pulled back onto the partial meshes' free faces
   //! within this reach (work voxels), a quarter voxel per iteration, keeping every triangle angle above
   //! mask_snap_min_angle_deg (or where it was); 0 = off.
@@ -94,6 +102,8 @@ struct AssembleOptions {
             real("mask_voxel_rel", mask_voxel_rel, 0.05, 10.0, "", "mask fallback grid spacing, fraction of a voxel"),
             real("mask_seam_gap_voxels", mask_seam_gap_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: gaps up to this wide between two meshes are filled"),
+            real("mask_seam_anchor_voxels", mask_seam_anchor_voxels, -1.0, 100.0, "voxels",
+                 "mask fallback: seam fill only this far beyond the gap from static vertices of two meshes; < 0 = off"),
             real("mask_closing_voxels", mask_closing_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: morphological closing radius (removes thin tunnels)"),
             real("mask_snap_reach_voxels", mask_snap_reach_voxels, 0.0, 100.0, "voxels",

@@ -314,7 +314,17 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     grid.origin_mm[a] = lo[a] - margin;
     grid.size[a] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a] + 2.0 * margin) / h)) + 1;
   }
-  OrganMaskResult om = organ_mask(closed, grid, {.seam_gap_mm = o.seam_gap_mm});
+  OrganMaskOptions mo{.seam_gap_mm = o.seam_gap_mm};
+  if (o.seam_anchor_mm >= 0.0 && meshes.size() > 1) {
+    for (const PartialMesh& p : meshes) {
+      std::vector<Vec3> anchors;
+      for (std::size_t v = 0; v < p.vertices_lps_mm.size() && v < p.is_static.size(); ++v)
+        if (p.is_static[v]) anchors.push_back(p.vertices_lps_mm[v]);
+      mo.seam_anchors.push_back(std::move(anchors));
+    }
+    mo.anchor_radius_mm = o.seam_anchor_mm;
+  }
+  OrganMaskResult om = organ_mask(closed, grid, mo);
   MaskSurfaceResult result;
   result.mask_voxels = om.union_voxels + om.seam_voxels;
   if (result.mask_voxels == 0) throw TopologyError("surface_from_union_mask: the union mask is empty");

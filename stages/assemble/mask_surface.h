@@ -16,6 +16,10 @@ namespace psm {
 struct MaskSurfaceOptions {
   double voxel_mm = 1.0;            //!< spacing of the rasterisation grid (> 0)
   double seam_gap_mm = 2.0;         //!< gaps up to this wide between two partial meshes are filled
+  //! surface_from_union_mask: >= 0: the seam fill is limited to within seam_gap_mm + this of the static vertices of
+  //! two meshes (OrganMaskOptions::seam_anchors): the gap between contact patches, not the open creases beyond
+  //! their rims. < 0: the seam fill acts wherever two meshes are within seam_gap_mm.
+  double seam_anchor_mm = -1.0;
   double closing_mm = 1.0;          //!< morphological closing radius (removes thin tunnels); cavities are always filled
   double blur_sigma_voxels = 0.7;   //!< Gaussian blur of the mask before the 0.5 level is meshed; 0 = none
   double facet_size_rel = 1.0;      //!< Delaunay ball radius bound, relative to voxel_mm

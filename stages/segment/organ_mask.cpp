@@ -55,12 +55,56 @@ OrganMaskResult organ_mask(const std::vector<SurfaceMesh>& closed_meshes, const 
       other = rasterize_meshes(*options.exclude, sub,
                                {.labels = {}, .fill_rule = FillRule::NonZero, .threads = options.threads})
                   .voxels;
+    // With anchors: per voxel, how many meshes have an anchor within seam_gap_mm + anchor_radius_mm.
+    std::vector<std::uint8_t> anchored;
+    if (!options.seam_anchors.empty()) {
+      if (options.seam_anchors.size() != closed_meshes.size())
+        throw InvalidInput("organ_mask: " + std::to_string(options.seam_anchors.size()) + " anchor lists for " +
+                           std::to_string(closed_meshes.size()) + " meshes");
+      if (!(options.anchor_radius_mm >= 0.0) || !std::isfinite(options.anchor_radius_mm))
+        throw InvalidInput("organ_mask: anchor_radius_mm must be finite and >= 0, got " +
+                           std::to_string(options.anchor_radius_mm));
+      anchored.assign(n, 0);
+      std::vector<std::uint8_t> mine(n, 0);
+      const double r = options.seam_gap_mm + options.anchor_radius_mm, r2 = r * r;
+      for (const std::vector<Vec3>& anchors : options.seam_anchors) {
+        std::fill(mine.begin(), mine.end(), 0);
+        for (const Vec3& a : anchors) {
+          if (!all_finite(a)) throw InvalidInput("organ_mask: an anchor is not finite");
+          const Vec3 c = sub.lps_to_index(a);
+          Index3 lo{}, hi{};
+          for (int ax = 0; ax < 3; ++ax) {
+            const double reach = r / sub.spacing_mm[ax] + 1.0;  // index reach of the ball (any direction matrix)
+            lo[ax] = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor(c[ax] - reach)), 0, sub.size[ax]);
+            hi[ax] = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::ceil(c[ax] + reach)) + 1, 0, sub.size[ax]);
+          }
+          // The direction matrix is orthonormal (validate_grid), so distances are those of the scaled index offsets.
+          for (std::int64_t k = lo[2]; k < hi[2]; ++k) {
+            const double dz = (static_cast<double>(k) - c[2]) * sub.spacing_mm[2];
+            for (std::int64_t j = lo[1]; j < hi[1]; ++j) {
+              const double dy = (static_cast<double>(j) - c[1]) * sub.spacing_mm[1], dyz = dy * dy + dz * dz;
+              if (dyz > r2) continue;
+              for (std::int64_t i = lo[0]; i < hi[0]; ++i) {
+                const double dx = (static_cast<double>(i) - c[0]) * sub.spacing_mm[0];
+                if (dx * dx + dyz <= r2) mine[static_cast<std::size_t>(i + sub.size[0] * (j + sub.size[1] * k))] = 1;
+              }
+            }
+          }
+        }
+        for (std::size_t i = 0; i < n; ++i) anchored[i] = static_cast<std::uint8_t>(anchored[i] + mine[i]);
+      }
+    }
     const double g2 = options.seam_gap_mm * options.seam_gap_mm;
     for (std::size_t i = 0; i < n; ++i) {
       if (inside[i] || other[i]) continue;
       int near = 0;
       for (const Image<double>& d : d2) near += d.voxels[i] <= g2;
-      if (near >= 2) seam[i] = 1;
+      if (near < 2) continue;
+      if (!anchored.empty() && anchored[i] < 2) {
+        ++out.unanchored_voxels;
+        continue;
+      }
+      seam[i] = 1;
     }
   }
   for (std::int64_t k = 0; k < sub.size[2]; ++k)

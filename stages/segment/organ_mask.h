@@ -16,12 +16,18 @@ struct OrganMaskOptions {
   //! Closed meshes of other organs: seam voxels inside them are not filled (organs never share a voxel).
   const std::vector<SurfaceMesh>* exclude = nullptr;
   int threads = 0;           //!< 0 = all cores; the mask does not depend on it
+  //! When non-empty (one list per mesh, LPS mm; e.g. the static contact vertices of each mesh): a seam voxel must
+  //! also lie within seam_gap_mm + anchor_radius_mm of the anchors of two different meshes, so the seam fills the gap
+  //! between their contact patches and not the open creases beyond the patches' rims.
+  std::vector<std::vector<Vec3>> seam_anchors;
+  double anchor_radius_mm = 0.0;
 };
 
 struct OrganMaskResult {
   Mask mask;                        //!< on the requested grid, 1 inside
   std::int64_t union_voxels = 0;    //!< inside some mesh
   std::int64_t seam_voxels = 0;     //!< added between meshes
+  std::int64_t unanchored_voxels = 0;  //!< with seam_anchors: seam candidates left out, away from the anchors
 };
 
 //! \throw as rasterize_meshes (psm::InvalidExam for a bad grid, psm::InvalidInput for bad meshes or options).

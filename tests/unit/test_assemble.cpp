@@ -460,9 +460,10 @@ TEST_CASE("assemble: the union-mask surface alone gives a valid surface near the
     CHECK(t.components == 1);
     CHECK_FALSE(test::cgal_self_intersects(r.surface.vertices_lps_mm, r.surface.triangles));
     // The seams, the contact creases and the voids at junctions are filled, so it encloses more than the partial
-    // meshes: measured +12 % (two) and +35 % (eight) with the defaults (seam gap 3 voxels, closing 1.5 voxels, which
-    // the phantom needs for genus 0: 1 voxel left 3-17 handles), against +0.5 % and +1.5 % of the stitch and union
-    // paths. The bound only catches a runaway fill; this path is the last resort.
+    // meshes: measured +12 % (two) and +35 % (eight) with seam gap 3 voxels and closing 1.5 voxels (which the phantom
+    // needs for genus 0: 1 voxel left 3-17 handles), +8.7 % and +30.9 % with the seam fill anchored at the static
+    // vertices (the default since 2026-12-23), against +0.5 % and +1.5 % of the stitch and union paths. The bound only
+    // catches a runaway fill; this path is the last resort.
     std::cout << "assemble " << name << " (mask surface only): " << r.surface.triangles.size() << " triangles, volume "
               << r.volume_mm3 << " vs partial sum " << r.partial_volume_sum_mm3 << ", " << r.wall_s << " s\n";
     CHECK(r.volume_mm3 > r.partial_volume_sum_mm3);
