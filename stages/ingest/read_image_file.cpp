@@ -109,7 +109,7 @@ class IsolatedPath {
 //! about a field it cannot parse quotes the field's line: a 1000-character "encoding:" or unknown-field line smashes
 //! the stack (found by fuzz_exam_nrrd). Field lines, split at '\r' or '\n' as NrrdIO does, are limited to 400
 //! characters, ample for any real header; comments ('#') and "key:=value" lines, which it does not quote, are not.
-void check_nrrd_line_lengths(const std::filesystem::path& file, const std::filesystem::path& shown) {
+void check_nrrd_line_lengths(const std::filesystem::path& file, const std::filesystem::path& shown, const std::string& what) {
   const std::string ext = lower_extension(shown);
   if (ext != ".nrrd" && ext != ".nhdr") return;
   constexpr std::size_t kMaxFieldLine = 400;
@@ -127,7 +127,7 @@ void check_nrrd_line_lengths(const std::filesystem::path& file, const std::files
         std::string head(piece.substr(0, 40));
         for (char& c : head)
           if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
-        throw IoError("exam " + shown.string() + " has an NRRD header line " + std::to_string(number) + " of " +
+        throw IoError(what + " " + shown.string() + " has an NRRD header line " + std::to_string(number) + " of " +
                       std::to_string(piece.size()) + " characters (at most " + std::to_string(kMaxFieldLine) +
                       " outside comments and key:=value lines): '" + head + "...'");
       }
@@ -138,7 +138,7 @@ void check_nrrd_line_lengths(const std::filesystem::path& file, const std::files
 
 //! ITK's NRRD reader replaces a "nan" (unknown) spacing by 1 mm and reads on, which would put the organ in the wrong
 //! place; psmesh refuses unknown, zero or negative spacings and zero-length space directions.
-void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem::path& shown) {
+void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem::path& shown, const std::string& what) {
   const std::string ext = lower_extension(shown);
   if (ext != ".nrrd" && ext != ".nhdr") return;
   std::ifstream in(file, std::ios::binary);
@@ -155,7 +155,7 @@ void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem
       while (vs >> tok) {
         const double v = std::strtod(tok.c_str(), nullptr);
         if (!std::isfinite(v) || !(v > 0.0))
-          throw InvalidExam("exam has spacing " + tok + " mm along axis " + std::to_string(axis) +
+          throw InvalidExam(what + " has spacing " + tok + " mm along axis " + std::to_string(axis) +
                             " (must be finite and > 0): " + shown.string());
         ++axis;
       }
@@ -171,7 +171,7 @@ void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem
         std::string tok;
         while (vs >> tok) x = std::strtod(tok.c_str(), nullptr), finite = finite && std::isfinite(x), len2 += x * x;
         if (!finite || !(len2 > 0.0))
-          throw InvalidExam("exam has a zero or unknown space direction (spacing) along axis " + std::to_string(axis) +
+          throw InvalidExam(what + " has a zero or unknown space direction (spacing) along axis " + std::to_string(axis) +
                             ": " + shown.string());
       }
     }
@@ -181,7 +181,7 @@ void check_nrrd_spacing(const std::filesystem::path& file, const std::filesystem
 //! ITK's NIfTI reader takes the direction from the header's sform (sform_code > 0) or qform (quaternion and pixdim)
 //! through an SVD that abort()s the process on a NaN or infinite entry (vnl's assert_finite). Those fields of a
 //! NIfTI-1 header (either byte order) must be finite and of plausible size (|v| <= 1e12) before ITK reads it.
-void check_nifti_geometry(const std::filesystem::path& file, const std::filesystem::path& shown) {
+void check_nifti_geometry(const std::filesystem::path& file, const std::filesystem::path& shown, const std::string& what) {
   const std::string ext = lower_extension(shown);
   if (ext != ".nii" && ext != ".nii.gz") return;
   gzFile gz = gzopen(file.c_str(), "rb");  // reads plain files as they are, too
@@ -229,7 +229,7 @@ void check_nifti_geometry(const std::filesystem::path& file, const std::filesyst
       const float v = f32(off + 4 * i);
       if (!std::isfinite(v) || std::abs(v) > 1e12f) {
         std::ostringstream s;
-        s << "exam has a non-finite or implausible NIfTI " << field << "[" << i << "] = " << v
+        s << what << " has a non-finite or implausible NIfTI " << field << "[" << i << "] = " << v
           << " (the orientation cannot be computed): " << shown.string();
         throw InvalidExam(s.str());
       }
@@ -249,9 +249,9 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
     throw IoError(std::string(what) + " is not a readable NIfTI, NRRD or MetaImage file (" + lower_extension(shown) +
                   "): " + shown.string());
   io->SetFileName(file.string());
-  check_nrrd_line_lengths(file, shown);
-  check_nrrd_spacing(file, shown);
-  check_nifti_geometry(file, shown);
+  check_nrrd_line_lengths(file, shown, what);
+  check_nrrd_spacing(file, shown, what);
+  check_nifti_geometry(file, shown, what);
   try {
     io->ReadImageInformation();
   } catch (const itk::ExceptionObject& e) {
@@ -285,8 +285,6 @@ itk::ImageIOBase::Pointer open_checked(const std::filesystem::path& file, const 
   return io;
 }
 
-//! Deflate expands at most 1032:1 (RFC 1951: a 258-byte match costs at least 2 bits of a fixed Huffman block).
-constexpr std::uint64_t kMaxDeflateRatio = 1032;
 
 //! The ISIZE field of a gzip file's trailer: the uncompressed length modulo 2^32 (of the last member).
 std::uint32_t gzip_trailer_size(const std::filesystem::path& file) {
@@ -301,7 +299,7 @@ std::uint32_t gzip_trailer_size(const std::filesystem::path& file) {
 
 //! niftilib fills a short read with whatever the buffer held, so truncated NIfTI files are caught here: the file (or
 //! its decompressed stream) must hold vox_offset + the voxel bytes the header announces.
-void check_nifti_length(const std::filesystem::path& file, const std::filesystem::path& shown) {
+void check_nifti_length(const std::filesystem::path& file, const std::filesystem::path& shown, const std::string& what) {
   const std::string ext = lower_extension(shown);
   if (ext != ".nii" && ext != ".nii.gz") return;
   gzFile gz = gzopen(file.c_str(), "rb");  // reads plain files as they are, too
@@ -311,7 +309,7 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
   // Voxel bytes as stored (bitpix x dims), not ITK's in-memory size: with scl_slope ITK reports float voxels.
   if (got < 348) {
     gzclose(gz);
-    throw IoError("exam is truncated or corrupt: " + shown.string() + " is shorter than a NIfTI header");
+    throw IoError(what + " is truncated or corrupt: " + shown.string() + " is shorter than a NIfTI header");
   }
   auto i32 = [&](int off) {
     std::int32_t v;
@@ -353,12 +351,12 @@ void check_nifti_length(const std::filesystem::path& file, const std::filesystem
     gzerror(gz, &err);
     if (n < 0 || err != Z_OK) {
       gzclose(gz);
-      throw IoError("exam is not a valid gzip stream (truncated or corrupt?): " + shown.string());
+      throw IoError(what + " is not a valid gzip stream (truncated or corrupt?): " + shown.string());
     }
   }
   gzclose(gz);
   if (have < need)
-    throw IoError("exam is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +
+    throw IoError(what + " is truncated or corrupt: " + shown.string() + " holds " + std::to_string(have) +
                   " bytes of image data and header, its header announces " + std::to_string(need));
 }
 
@@ -470,7 +468,7 @@ Loaded<T> load_checked(const std::filesystem::path& given, const char* what, con
   const CerrCapture quiet;
   try {
     auto io = open_checked(file, given, what);
-    check_nifti_length(file, given);
+    check_nifti_length(file, given, what);
     Loaded<T> out;
     out.stored_pixel_type = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
     out.format = format_of(io.GetPointer());

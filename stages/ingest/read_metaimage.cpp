@@ -32,8 +32,6 @@ constexpr int kMaxHeaderLines = 1000;
 constexpr std::size_t kMaxFieldName = 200;  //!< ITK writes metadata keys as field names ("0008|0060", ...)
 constexpr std::int64_t kMaxVoxels = std::int64_t{1} << 40;
 constexpr std::int64_t kMaxPatternFiles = 100000;
-//! Deflate expands at most 1032:1 (RFC 1951: a 258-byte match costs at least 2 bits of a fixed Huffman block).
-constexpr std::uint64_t kMaxDeflateRatio = 1032;
 
 std::string trim(std::string_view s) {
   const auto b = s.find_first_not_of(" \t\r");
@@ -198,18 +196,20 @@ fs::path data_path(const fs::path& header, const std::string& name) {
   return p.is_absolute() ? p : header.parent_path() / p;
 }
 
-std::uint64_t regular_file_size(const fs::path& p, const std::string& named_by) {
+// `what` in the messages below: what the file is ("exam", "mask", ...), as read_metaimage was given it.
+std::uint64_t regular_file_size(const fs::path& p, const std::string& named_by, const std::string& what) {
   std::error_code ec;
-  if (!fs::exists(p, ec)) throw IoError("exam data file " + p.string() + " named by " + named_by + " does not exist");
+  if (!fs::exists(p, ec)) throw IoError(what + " data file " + p.string() + " named by " + named_by + " does not exist");
   if (!fs::is_regular_file(p, ec))
-    throw IoError("exam data file " + p.string() + " named by " + named_by + " is not a regular file");
+    throw IoError(what + " data file " + p.string() + " named by " + named_by + " is not a regular file");
   const auto size = fs::file_size(p, ec);
-  if (ec) throw IoError("exam data file " + p.string() + " cannot be read: " + ec.message());
+  if (ec) throw IoError(what + " data file " + p.string() + " cannot be read: " + ec.message());
   return size;
 }
 
-[[noreturn]] void truncated(const std::string& where, std::uint64_t have, std::uint64_t need) {
-  throw IoError("exam is truncated or corrupt: " + where + " holds " + std::to_string(have) +
+[[noreturn]] void truncated(const std::string& what, const std::string& data_file, std::uint64_t have,
+                            std::uint64_t need) {
+  throw IoError(what + " is truncated or corrupt: " + data_file + " holds " + std::to_string(have) +
                 " bytes of voxel data, its header announces " + std::to_string(need));
 }
 
@@ -267,14 +267,14 @@ std::vector<fs::path> list_files(const MetaImageHeader& h, const fs::path& file,
 
 //! Where the stored voxels are: one source per data file.
 std::vector<Source> data_sources(const MetaImageHeader& h, const fs::path& file, const std::string& where,
-                                 std::uint64_t need) {
+                                 std::uint64_t need, const std::string& what) {
   const std::string kind = lower(words(h.data_file).empty() ? std::string() : words(h.data_file)[0]);
   // one data file: the header file itself (LOCAL) or the file ElementDataFile names
   if (kind != "list" && h.data_file.find('%') == std::string::npos) {
     const bool local = lower(h.data_file) == "local";
     Source s;
     s.path = local ? file : data_path(file, h.data_file);
-    const std::uint64_t size = local ? fs::file_size(s.path) : regular_file_size(s.path, file.string());
+    const std::uint64_t size = local ? fs::file_size(s.path) : regular_file_size(s.path, file.string(), what);
     const std::uint64_t start = local ? h.header_bytes : 0;
     const std::uint64_t have = size > start ? size - start : 0;
     if (h.compressed) {
@@ -283,21 +283,21 @@ std::vector<Source> data_sources(const MetaImageHeader& h, const fs::path& file,
       const std::uint64_t rest = have > skip ? have - skip : 0;
       s.bytes = h.compressed_size >= 0 ? static_cast<std::uint64_t>(h.compressed_size) : rest;
       if (s.bytes > rest)
-        throw IoError("exam is truncated or corrupt: " + s.path.string() + " holds " + std::to_string(rest) +
+        throw IoError(what + " is truncated or corrupt: " + s.path.string() + " holds " + std::to_string(rest) +
                       " bytes of compressed voxel data, its header announces " + std::to_string(s.bytes));
       if (s.bytes == 0 || s.bytes * kMaxDeflateRatio < need)
-        throw IoError("exam is truncated or corrupt: " + s.path.string() + " holds " + std::to_string(s.bytes) +
+        throw IoError(what + " is truncated or corrupt: " + s.path.string() + " holds " + std::to_string(s.bytes) +
                       " bytes of compressed voxel data, too few for the " + std::to_string(need) +
                       " bytes its header announces");
       return {s};
     }
     s.bytes = need;
     if (h.header_size == -1) {
-      if (have < need) truncated(s.path.string(), have, need);
+      if (have < need) truncated(what, s.path.string(), have, need);
       s.offset = size - need;
     } else {
       const auto skip = static_cast<std::uint64_t>(h.header_size);
-      if (have < skip || have - skip < need) truncated(s.path.string(), have > skip ? have - skip : 0, need);
+      if (have < skip || have - skip < need) truncated(what, s.path.string(), have > skip ? have - skip : 0, need);
       s.offset = start + skip;
     }
     return {s};
@@ -324,18 +324,18 @@ std::vector<Source> data_sources(const MetaImageHeader& h, const fs::path& file,
   for (const fs::path& p : files) {
     std::error_code ec;
     if (!fs::is_regular_file(p, ec))
-      throw IoError("exam data file " + p.string() + " named by the " + (kind == "list" ? "list" : "pattern") +
+      throw IoError(what + " data file " + p.string() + " named by the " + (kind == "list" ? "list" : "pattern") +
                     " of " + file.string() + " does not exist or is not a regular file");
     const std::uint64_t size = fs::file_size(p, ec);
     Source s;
     s.path = p;
     s.bytes = per_slice;
     if (h.header_size == -1) {
-      if (size < per_slice) truncated(p.string(), size, per_slice);
+      if (size < per_slice) truncated(what, p.string(), size, per_slice);
       s.offset = size - per_slice;
     } else {
       const auto skip = static_cast<std::uint64_t>(h.header_size);
-      if (size < skip || size - skip < per_slice) truncated(p.string(), size > skip ? size - skip : 0, per_slice);
+      if (size < skip || size - skip < per_slice) truncated(what, p.string(), size > skip ? size - skip : 0, per_slice);
       s.offset = skip;
     }
     sources.push_back(s);
@@ -343,20 +343,20 @@ std::vector<Source> data_sources(const MetaImageHeader& h, const fs::path& file,
   return sources;
 }
 
-void read_bytes(const Source& s, char* out, const std::string& where) {
+void read_bytes(const Source& s, char* out, const std::string& where, const std::string& what) {
   std::ifstream in(s.path, std::ios::binary);
   if (!in) throw IoError("cannot open exam data file " + s.path.string() + " of " + where);
   in.seekg(static_cast<std::streamoff>(s.offset));
   in.read(out, static_cast<std::streamsize>(s.bytes));
   if (static_cast<std::uint64_t>(in.gcount()) != s.bytes)
-    truncated(s.path.string(), static_cast<std::uint64_t>(std::max<std::streamsize>(in.gcount(), 0)), s.bytes);
+    truncated(what, s.path.string(), static_cast<std::uint64_t>(std::max<std::streamsize>(in.gcount(), 0)), s.bytes);
 }
 
 //! Inflates a zlib or gzip stream (MetaIO writes zlib) into exactly `need` bytes at `out`. The stream must end
 //! there, its checksum intact: a shorter, longer or damaged stream is refused.
-void inflate_into(const Source& s, char* out, std::uint64_t need, const std::string& where) {
+void inflate_into(const Source& s, char* out, std::uint64_t need, const std::string& where, const std::string& what) {
   std::ifstream in(s.path, std::ios::binary);
-  if (!in) throw IoError("cannot open exam data file " + s.path.string() + " of " + where);
+  if (!in) throw IoError("cannot open " + what + " data file " + s.path.string() + " of " + where);
   in.seekg(static_cast<std::streamoff>(s.offset));
   z_stream z{};
   if (inflateInit2(&z, 15 + 32) != Z_OK) throw IoError("zlib cannot start inflating " + where);
@@ -398,10 +398,10 @@ void inflate_into(const Source& s, char* out, std::uint64_t need, const std::str
   }
   inflateEnd(&z);
   if (more)
-    throw IoError("exam is truncated or corrupt: the compressed voxels of " + s.path.string() + " give more than the " +
+    throw IoError(what + " is truncated or corrupt: the compressed voxels of " + s.path.string() + " give more than the " +
                   std::to_string(need) + " bytes its header announces");
   if (produced < need || !ended)
-    throw IoError("exam is truncated or corrupt: the compressed voxels of " + s.path.string() + " give " +
+    throw IoError(what + " is truncated or corrupt: the compressed voxels of " + s.path.string() + " give " +
                   std::to_string(produced) + " bytes, its header announces " + std::to_string(need) +
                   (ended ? std::string() : produced < need ? " (the stream stops" + (problem.empty() ? std::string() : ": " + problem) + ")"
                                                            : " (the stream does not end there" + (problem.empty() ? std::string() : ": " + problem) + ")"));
@@ -593,7 +593,7 @@ MetaImageRead<T> read_metaimage(const fs::path& file, const char* what, const Ex
   if (check) check(image.grid, h.element_bytes);
   const auto count = static_cast<std::uint64_t>(image.grid.voxel_count());
   const std::uint64_t need = count * static_cast<std::uint64_t>(h.element_bytes);
-  const std::vector<Source> sources = data_sources(h, file, where, need);
+  const std::vector<Source> sources = data_sources(h, file, where, need, what);
   out.stored_pixel_type = element_type(h.element_type)->itk_name;
 
   image.voxels.resize(static_cast<std::size_t>(count));
@@ -608,11 +608,11 @@ MetaImageRead<T> read_metaimage(const fs::path& file, const char* what, const Ex
     bytes = stored.data();
   }
   if (h.compressed) {
-    inflate_into(sources.front(), bytes, need, where);
+    inflate_into(sources.front(), bytes, need, where, what);
   } else {
     std::uint64_t at = 0;
     for (const Source& s : sources) {
-      read_bytes(s, bytes + at, where);
+      read_bytes(s, bytes + at, where, what);
       at += s.bytes;
     }
   }

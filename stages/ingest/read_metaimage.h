@@ -15,6 +15,10 @@
 
 namespace psm {
 
+//! Deflate expands at most 1032:1 (RFC 1951: a 258-byte match costs at least 2 bits of a fixed Huffman block), so a
+//! compressed stream shorter than 1/1032 of the bytes a header announces cannot hold them.
+constexpr std::uint64_t kMaxDeflateRatio = 1032;
+
 //! A MetaImage header as psmesh reads it: the fields it uses, already checked. Field names and order follow
 //! MetaIO: a name, '=' (or ':'), a value; the header ends with its ElementDataFile line.
 struct MetaImageHeader {

@@ -97,6 +97,32 @@ TEST_CASE("bad input: truncated exam file", "[bad-input]") {
   }
 }
 
+TEST_CASE("bad input: a truncated mask is reported as a mask, not as an exam", "[bad-input]") {
+  const auto& f = fixture();
+  Grid g;
+  g.size = {20, 16, 12};
+  Mask m(g, 0);
+  for (std::int64_t k = 3; k < 9; ++k)
+    for (std::int64_t j = 3; j < 13; ++j)
+      for (std::int64_t i = 3; i < 17; ++i) m.at(i, j, k) = 1;
+  for (const std::string name : {"mask_trunc.nii", "mask_trunc.nii.gz", "mask_trunc.mha"}) {
+    INFO(name);
+    const auto p = f.dir / name;
+    write_mask(m, p);
+    REQUIRE(read_mask(p).voxels == m.voxels);
+    fs::resize_file(p, fs::file_size(p) - 8);  // the voxels' (or the compressed stream's) last bytes
+    try {
+      read_mask(p);
+      FAIL("a truncated mask was read");
+    } catch (const IoError& e) {
+      const std::string what = e.what();
+      INFO(what);
+      CHECK_THAT(what, Catch::Contains("truncated or corrupt") && Catch::StartsWith("mask"));
+      CHECK_THAT(what, !Catch::Contains("exam"));
+    }
+  }
+}
+
 TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or holds a control character, or whose compressed data are not a zlib stream",
           "[bad-input]") {
   const auto& f = fixture();
