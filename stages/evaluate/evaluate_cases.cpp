@@ -25,6 +25,7 @@
 
 #include "export/atomic_file.h"
 #include "pipeline/errors.h"
+#include "pipeline/parallel.h"
 #include "pipeline/text.h"
 #include "stages/evaluate/metrics.h"
 #include "stages/ingest/read_exam.h"
@@ -225,11 +226,12 @@ EvaluationRow row_of(const Job& job, const fs::path& output_dir, int wait_status
   return row;
 }
 
+//! Threads of this process that may hold a lock at a fork: all but the worker pool's parked ones (pipeline/parallel.h).
 int thread_count() {
   std::error_code ec;
   int n = 0;
   for (auto it = fs::directory_iterator("/proc/self/task", ec); !ec && it != fs::directory_iterator(); ++it) ++n;
-  return n;
+  return n - idle_pool_threads();
 }
 
 void report_job(const EvaluateCasesOptions& options, std::size_t done, std::size_t total, const EvaluationRow& row) {

@@ -244,7 +244,9 @@ namespace {
 
 using Scratch = GuardWorkspace::Scratch;
 
-void validate(const std::vector<GuardMesh>& meshes, double cell_size_mm, int threads, const char* fn) {
+//! `triangles` false: only the positions (the triangles were validated with the same spans already).
+void validate(const std::vector<GuardMesh>& meshes, double cell_size_mm, int threads, const char* fn,
+              bool triangles = true) {
   if (!(cell_size_mm >= 0.0) || !std::isfinite(cell_size_mm))
     throw InvalidInput(std::string(fn) + ": cell_size_mm = " + std::to_string(cell_size_mm) + " must be finite, >= 0");
   if (threads < 0) throw InvalidInput(std::string(fn) + ": threads = " + std::to_string(threads) + " must be >= 0");
@@ -257,7 +259,7 @@ void validate(const std::vector<GuardMesh>& meshes, double cell_size_mm, int thr
     const std::int64_t nv = static_cast<std::int64_t>(M.positions_lps_mm.size());
     for (std::size_t v = 0; v < M.positions_lps_mm.size(); ++v)
       if (!all_finite(M.positions_lps_mm[v])) fail(m, "vertex " + std::to_string(v) + " has a non-finite position");
-    for (std::size_t t = 0; t < M.triangles.size(); ++t) {
+    for (std::size_t t = 0; triangles && t < M.triangles.size(); ++t) {
       const Tri3& tri = M.triangles[t];
       auto name = [&] { return "triangle " + std::to_string(t); };
       for (std::int32_t v : tri)
@@ -277,7 +279,6 @@ void validate(const std::vector<GuardMesh>& meshes, double cell_size_mm, int thr
 void build_fans(Scratch& s, const std::vector<GuardMesh>& meshes) {
   s.fan_first.resize(meshes.size());
   s.fan.resize(meshes.size());
-  s.certified.resize(meshes.size());
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     const GuardMesh& M = meshes[m];
     auto &first = s.fan_first[m], &fan = s.fan[m];
@@ -289,7 +290,6 @@ void build_fans(Scratch& s, const std::vector<GuardMesh>& meshes) {
     s.cursor.assign(first.begin(), first.end() - 1);
     for (std::size_t t = 0; t < M.triangles.size(); ++t)
       for (std::int32_t v : M.triangles[t]) fan[static_cast<std::size_t>(s.cursor[v]++)] = static_cast<std::int32_t>(t);
-    s.certified[m].assign(M.positions_lps_mm.size(), 0);
   }
 }
 
@@ -315,21 +315,24 @@ void set_cell(Scratch& s, double cell_size_mm, std::size_t first_item) {
   s.ny = s.coord(hi[1], 1) + 1;
 }
 
-void set_buckets(Scratch& s, std::size_t first_item, int threads) {
-  std::size_t potential = 0;
-  for (std::size_t k = first_item; k < s.items.size(); ++k) potential += s.items[k].potential;
+//! `reuse`: the bucket count and the parts stay those of the previous detect (whose grid is kept).
+void set_buckets(Scratch& s, std::size_t first_item, int threads, bool reuse) {
   s.oversized.clear();
   for (std::size_t i = 0; i < s.tris.size(); ++i)
     if ((s.tris[i].flags & (kOversized | kDegenerate)) == kOversized)
       s.oversized.push_back(static_cast<std::int32_t>(i));
-  // About 30 entries share a cell at the automatic cell size: a quarter bucket per entry keeps collisions rare.
-  s.buckets = std::max(kChunk, std::bit_ceil(std::max<std::size_t>(potential / 4, 1)));
-  s.parts_count = static_cast<std::size_t>(resolve_threads(threads, static_cast<std::int64_t>(s.buckets / kChunk)));
-  s.slab_owner.resize(s.buckets / kChunk);
-  s.slab_local.resize(s.buckets / kChunk);
-  for (std::size_t slab = 0; slab < s.slab_owner.size(); ++slab) {
-    s.slab_owner[slab] = static_cast<std::uint32_t>(slab % s.parts_count);
-    s.slab_local[slab] = static_cast<std::uint32_t>(slab / s.parts_count);
+  if (!reuse) {
+    std::size_t potential = 0;
+    for (std::size_t k = first_item; k < s.items.size(); ++k) potential += s.items[k].potential;
+    // About 30 entries share a cell at the automatic cell size: a quarter bucket per entry keeps collisions rare.
+    s.buckets = std::max(kChunk, std::bit_ceil(std::max<std::size_t>(potential / 4, 1)));
+    s.parts_count = static_cast<std::size_t>(resolve_threads(threads, static_cast<std::int64_t>(s.buckets / kChunk)));
+    s.slab_owner.resize(s.buckets / kChunk);
+    s.slab_local.resize(s.buckets / kChunk);
+    for (std::size_t slab = 0; slab < s.slab_owner.size(); ++slab) {
+      s.slab_owner[slab] = static_cast<std::uint32_t>(slab % s.parts_count);
+      s.slab_local[slab] = static_cast<std::uint32_t>(slab / s.parts_count);
+    }
   }
   if (!s.all_active) {
     s.wanted_bucket.assign(s.buckets, 0);
@@ -348,6 +351,9 @@ struct Search {
   const std::vector<GuardMesh>& meshes;
   const std::vector<std::vector<std::uint8_t>>* active;
   bool self = true, between = true;
+  //! The grid of the previous detect on the same meshes is kept: only active triangles (those whose vertices changed
+  //! since) get new boxes and cells, in that grid's cell size and origin; the others only lose kActive.
+  bool reuse = false;
 
   //! Exact test of tris i < j (not settled by a certificate), appended to item.pairs when they meet.
   void test(std::size_t i, std::size_t j, WorkItem& item) const {
@@ -388,6 +394,10 @@ struct Search {
     const auto& X = meshes[m].positions_lps_mm;
     for (std::size_t i = item.begin; i < item.end; ++i) {
       Tri& t = s.tris[s.mesh_first[m] + i];
+      if (reuse && (*active)[m][i] == 0) {
+        t.flags &= static_cast<std::uint8_t>(~kActive);
+        continue;
+      }
       t.v = meshes[m].triangles[i];
       t.mesh = item.mesh;
       t.index = static_cast<std::int32_t>(i);
@@ -411,7 +421,7 @@ struct Search {
     const std::size_t base = s.mesh_first[static_cast<std::size_t>(item.mesh)];
     for (std::size_t i = base + item.begin; i < base + item.end; ++i) {
       Tri& t = s.tris[i];
-      if (t.flags & kDegenerate) continue;
+      if ((t.flags & kDegenerate) || (reuse && !(t.flags & kActive))) continue;
       double n = 1;
       for (int a = 0; a < 3 && !(t.flags & kOversized); ++a) {
         t.clo[a] = s.coord(t.lo[a], a);
@@ -524,15 +534,20 @@ void run_items(Scratch& s, std::size_t first, int threads, const Search& search)
   });
 }
 
+//! `fans_built`: s.fan_first / s.fan already hold the meshes' incident triangles. `reuse`: the previous detect ran on
+//! the same meshes and scratch, and only the `active` triangles' vertices changed since (the grid is kept, see
+//! Search::reuse); the pairs are the same as without it.
 IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes, const IntersectionQueryOptions& o,
-                               const std::vector<std::vector<std::uint8_t>>* active) {
+                               const std::vector<std::vector<std::uint8_t>>* active, bool fans_built, bool reuse) {
   IntersectionQueryResult result;
-  const Search search{s, meshes, active, o.self, o.between};
+  const Search search{s, meshes, active, o.self, o.between, reuse && active != nullptr};
   // Phase 1: star certificates.
   s.items.clear();
   s.certified.clear();
   if (o.self) {
-    build_fans(s, meshes);
+    if (!fans_built) build_fans(s, meshes);
+    s.certified.resize(meshes.size());
+    for (std::size_t m = 0; m < meshes.size(); ++m) s.certified[m].assign(meshes[m].positions_lps_mm.size(), 0);
     // Only the vertices of active triangles need stars: a wanted pair has an active triangle, and the vertices it
     // shares are that triangle's (a vertex left uncertified only costs exact tests).
     for (std::size_t m = 0; m < meshes.size(); ++m) {
@@ -563,10 +578,10 @@ IntersectionQueryResult detect(Scratch& s, const std::vector<GuardMesh>& meshes,
                          s.items.size() - first});
   const std::size_t blocks = s.items.size() - first;
   run_items(s, first, o.threads, search);
-  set_cell(s, o.cell_size_mm, first);
+  if (!search.reuse) set_cell(s, o.cell_size_mm, first);
   for (std::size_t k = first; k < s.items.size(); ++k) s.items[k].run = &Search::cells;
   run_items(s, first, o.threads, search);
-  set_buckets(s, first, o.threads);
+  set_buckets(s, first, o.threads, search.reuse);
   result.cell_size_mm = s.cell;
   if (o.self)
     for (const Tri& t : s.tris)
@@ -604,7 +619,7 @@ IntersectionQueryResult find_intersecting_triangles(const std::vector<GuardMesh>
                                                     const IntersectionQueryOptions& options,
                                                     GuardWorkspace* workspace) {
   validate(meshes, options.cell_size_mm, options.threads, "find_intersecting_triangles");
-  return detect((workspace ? *workspace : thread_workspace()).scratch(), meshes, options, nullptr);
+  return detect((workspace ? *workspace : thread_workspace()).scratch(), meshes, options, nullptr, false, false);
 }
 
 GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector<std::vector<Vec3>>& after,
@@ -621,9 +636,9 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
     current[m] = {before[m].triangles, after[m]};
   }
   validate(before, options.cell_size_mm, options.threads, fn);
-  validate(current, options.cell_size_mm, options.threads, fn);
+  validate(current, options.cell_size_mm, options.threads, fn, false);  // the same triangle spans as `before`
   Scratch& s = (workspace ? *workspace : thread_workspace()).scratch();
-  build_fans(s, current);  // incident triangles of the reverted vertices (each detect rebuilds the same rows in place)
+  build_fans(s, current);  // incident triangles of the reverted vertices, and the stars of every detect below
   const auto &first = s.fan_first, &fan = s.fan;
 
   const IntersectionQueryOptions query{options.cell_size_mm, options.threads, options.self, options.between};
@@ -654,7 +669,9 @@ GuardResult revert_until_clean(const std::vector<GuardMesh>& before, std::vector
     for (std::size_t t = 0; t < active[m].size(); ++t) all_moved &= (active[m][t] = any_moved(m, t)) != 0;
   }
   for (bool first_round = true;; first_round = false) {
-    const IntersectionQueryResult found = detect(s, current, query, first_round && all_moved ? nullptr : &active);
+    // Later rounds keep the first round's grid: only the triangles of reverted vertices (the active ones) changed.
+    const IntersectionQueryResult found =
+        detect(s, current, query, first_round && all_moved ? nullptr : &active, true, !first_round);
     if (first_round) result.pairs_found_first_round = static_cast<std::int64_t>(found.pairs.size());
     if (found.pairs.empty()) break;
     ++result.rounds;

@@ -6,7 +6,7 @@
 # calls: the list is closed under "what these files call" (the link fails otherwise) and holds nothing else (every
 # object is referenced). No ITK, TinyGLTF, Draco or TetGen; CHOLMOD (laplacian.cpp's direct method) and GMP/MPFR
 # (CGAL) are linked uninstrumented. The threads of psmesh:
-#   pipeline/parallel.h (run_workers)   used by the files marked (*) below
+#   pipeline/parallel.h (run_workers)   its worker pool; used by the files marked (*) below
 #   pipeline/limits.cpp                 RunWatchdog's thread
 #   pipeline/progress.cpp, console.cpp  the Progress sink called from worker threads (resample reports per slice)
 # Left out: processes, not threads (pipeline/cli/batch.cpp, stages/evaluate/evaluate_cases.cpp); ITK's own thread
@@ -49,7 +49,8 @@ add_executable(psmesh_tsan_tests
   test_tsan_guard.cpp
   test_tsan_kernels.cpp
   test_tsan_watchdog.cpp
-  test_tsan_selfcheck.cpp)
+  test_tsan_selfcheck.cpp
+  ${PROJECT_SOURCE_DIR}/tests/unit/test_pipeline_parallel.cpp)  # the worker pool itself
 psmesh_target_options(psmesh_tsan_tests)
 target_compile_options(psmesh_tsan_tests PRIVATE -fsanitize=thread -O1 -g -fno-omit-frame-pointer)
 target_link_options(psmesh_tsan_tests PRIVATE -fsanitize=thread)

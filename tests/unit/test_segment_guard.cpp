@@ -355,6 +355,57 @@ TEST_CASE("guard: a mesh moved into its neighbour is reverted over several round
             << " rounds, " << r1.total_reverted << " of " << before[1].pos.size() << " vertices reverted\n";
 }
 
+// The later rounds keep the first round's grid and rebuild only the reverted vertices' triangles; a reference loop of
+// full searches on fresh workspaces (revert every moved vertex of every intersecting pair until none is left) must
+// revert the same vertices in the same number of rounds.
+TEST_CASE("guard: the later rounds' kept grid reverts what rounds of full searches revert", "[guard]") {
+  std::int64_t rounds_seen = 0;
+  for (int seed = 0; seed < 8; ++seed) {
+    std::mt19937 rng(100 + seed);
+    std::uniform_real_distribution<double> U(-1, 1);
+    const QuadSphere s = make_quad_sphere(6 + seed % 3);
+    std::vector<Mesh> before;
+    for (int m = 0; m < 3; ++m) before.push_back(sphere(s, {22.0 * m, 0.3 * m, 0}, 10));
+    std::vector<std::vector<Vec3>> tentative;
+    for (std::size_t m = 0; m < before.size(); ++m) {
+      tentative.push_back(before[m].pos);
+      // mesh 1 pushed into both neighbours (cascading contact reverts), small noise and a few wild vertices
+      const double squeeze = m == 1 ? 0.0 : (m == 0 ? 4.0 : -4.0);
+      for (Vec3& p : tentative.back()) p = p + Vec3{squeeze, 0, 0} + 0.3 * Vec3{U(rng), U(rng), U(rng)};
+      for (int k = 0; k < 3; ++k) {
+        Vec3& p = tentative.back()[rng() % tentative.back().size()];
+        p = p + 9.0 * Vec3{U(rng), U(rng), U(rng)};
+      }
+    }
+    std::vector<std::vector<Vec3>> after = tentative;
+    const GuardResult r = revert_until_clean(views(before), after, {.threads = 1 + seed % 2});
+    // The reference.
+    std::vector<Mesh> ref = before;
+    for (std::size_t m = 0; m < ref.size(); ++m) ref[m].pos = tentative[m];
+    std::vector<std::vector<std::int32_t>> reverted(ref.size());
+    int rounds = 0;
+    for (;;) {
+      GuardWorkspace fresh;
+      const IntersectionQueryResult found = find_intersecting_triangles(views(ref), {.threads = 1}, &fresh);
+      if (found.pairs.empty()) break;
+      ++rounds;
+      for (const TrianglePair& p : found.pairs)
+        for (const auto& [mesh, t] : {std::pair{p.mesh_a, p.tri_a}, std::pair{p.mesh_b, p.tri_b}})
+          for (std::int32_t v : before[mesh].tris[t]) {
+            if (ref[mesh].pos[v] == before[mesh].pos[v]) continue;
+            ref[mesh].pos[v] = before[mesh].pos[v];
+            reverted[mesh].push_back(v);
+          }
+    }
+    for (auto& rv : reverted) std::sort(rv.begin(), rv.end());
+    CHECK(r.rounds == rounds);
+    CHECK(r.reverted == reverted);
+    for (std::size_t m = 0; m < ref.size(); ++m) CHECK(after[m] == ref[m].pos);
+    rounds_seen += r.rounds;
+  }
+  CHECK(rounds_seen >= 16);  // the fixtures do take later rounds
+}
+
 TEST_CASE("guard: a reused workspace gives what a fresh one gives", "[guard]") {
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> U(-1, 1);
