@@ -4,10 +4,11 @@
 //
 // The workers run on a process-wide pool of parked threads (the calling thread is worker 0), not on threads created
 // per call: a deformation iteration makes about a dozen parallel calls, and on the 2-core development VM creating and
-// joining two threads cost ~85 us per call, and the fresh threads started with cold caches (bench_deform, 2 threads:
-// 1.028 -> 0.958 s). A call made while the pool is busy (from inside a worker, or from another thread at the same
-// time) falls back to threads of its own, so nesting never waits on itself. A forked child starts with a new, empty
-// pool (its parent's threads do not exist in it).
+// joining two threads cost ~85 us per call, and the fresh threads started with cold caches (bench_deform, 2 threads,
+// together with the guard's kept grid, interleaved runs: 0.948 / 0.951 -> 0.877 / 0.867 s). A call made while the
+// pool is busy (from inside a worker, or from another thread at the same time) falls back to threads of its own, so
+// nesting never waits on itself. A forked child starts with a new, empty pool (its parent's threads do not exist in
+// it).
 #include <pthread.h>
 
 #include <algorithm>

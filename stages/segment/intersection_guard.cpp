@@ -275,7 +275,8 @@ void validate(const std::vector<GuardMesh>& meshes, double cell_size_mm, int thr
     throw InvalidInput(std::string(fn) + ": " + std::to_string(total) + " triangles, at most 2^31 - 1 supported");
 }
 
-//! Vertex -> incident triangles of every mesh (compressed rows); certificates reset to "not certified".
+//! Vertex -> incident triangles of every mesh (compressed rows), built once per guard call (detect resets the
+//! certificates itself).
 void build_fans(Scratch& s, const std::vector<GuardMesh>& meshes) {
   s.fan_first.resize(meshes.size());
   s.fan.resize(meshes.size());

@@ -369,7 +369,8 @@ TEST_CASE("guard: the later rounds' kept grid reverts what rounds of full search
     std::vector<std::vector<Vec3>> tentative;
     for (std::size_t m = 0; m < before.size(); ++m) {
       tentative.push_back(before[m].pos);
-      // mesh 1 pushed into both neighbours (cascading contact reverts), small noise and a few wild vertices
+      // meshes 0 and 2 pushed 4 mm into mesh 1 from either side (cascading contact reverts), small noise and a few
+      // wild vertices
       const double squeeze = m == 1 ? 0.0 : (m == 0 ? 4.0 : -4.0);
       for (Vec3& p : tentative.back()) p = p + Vec3{squeeze, 0, 0} + 0.3 * Vec3{U(rng), U(rng), U(rng)};
       for (int k = 0; k < 3; ++k) {
