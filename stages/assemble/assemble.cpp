@@ -2,8 +2,10 @@
 #include "stages/assemble/assemble.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -43,12 +45,65 @@ SurfaceMesh compact(const std::vector<Vec3>& pos, const std::vector<Triangle>& t
   return s;
 }
 
+std::string format_mm(double x) {
+  std::ostringstream s;
+  s << x;
+  return s.str();
+}
+
+//! Median edge length (mm) of `s` (1 mm without faces).
+double median_edge_length_mm(const SurfaceMesh& s) {
+  std::vector<double> e;
+  for (const Triangle& t : s.triangles)
+    for (int k = 0; k < 3; ++k)
+      e.push_back(norm(s.vertices_lps_mm[static_cast<std::size_t>(t[k])] -
+                       s.vertices_lps_mm[static_cast<std::size_t>(t[(k + 1) % 3])]));
+  if (e.empty()) return 1.0;
+  std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
+  return e[e.size() / 2];
+}
+
+//! The vertices of `to` within `reach` mm of one of the `marked` vertices of `from` (a hash grid of cell `reach`):
+//! the seam of a surface meshed again.
+std::vector<std::int32_t> vertices_near(const SurfaceMesh& to, const SurfaceMesh& from,
+                                        const std::vector<std::int32_t>& marked, double reach) {
+  auto cell = [&](const Vec3& p) {
+    return std::array<std::int64_t, 3>{static_cast<std::int64_t>(std::floor(p[0] / reach)),
+                                       static_cast<std::int64_t>(std::floor(p[1] / reach)),
+                                       static_cast<std::int64_t>(std::floor(p[2] / reach))};
+  };
+  std::map<std::array<std::int64_t, 3>, std::vector<Vec3>> cells;
+  for (std::int32_t v : marked) {
+    const Vec3& p = from.vertices_lps_mm[static_cast<std::size_t>(v)];
+    cells[cell(p)].push_back(p);
+  }
+  std::vector<std::int32_t> out;
+  for (std::size_t v = 0; v < to.vertices_lps_mm.size(); ++v) {
+    const Vec3& p = to.vertices_lps_mm[v];
+    const auto c = cell(p);
+    bool near = false;
+    for (std::int64_t dx = -1; dx <= 1 && !near; ++dx)
+      for (std::int64_t dy = -1; dy <= 1 && !near; ++dy)
+        for (std::int64_t dz = -1; dz <= 1 && !near; ++dz) {
+          const auto it = cells.find({c[0] + dx, c[1] + dy, c[2] + dz});
+          if (it != cells.end())
+            near = std::any_of(it->second.begin(), it->second.end(), [&](const Vec3& q) { return norm(p - q) <= reach; });
+        }
+    if (near) out.push_back(static_cast<std::int32_t>(v));
+  }
+  return out;
+}
+
 //! The Stitch path; returns "" on success (r filled), else the reason.
 std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOptions& o, AssembleResult& r) {
   std::vector<Vec3> pos;
   std::vector<Triangle> tris;
   std::vector<BoundaryLoop> loops;
-  r.removed_vertices = r.cleanup_faces = r.junction_holes = 0;
+  r.removed_vertices = r.cleanup_faces = r.junction_holes = r.untangled_pairs = 0;
+  r.untangle_max_move_mm = 0.0;
+  r.stitch_resurfaced = false;
+  r.stitch_resurface_closing_voxels = 0.0;
+  r.stitch_zipped_min_angle_deg = 0.0;
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     StaticRemoval sr;
     try {
@@ -127,18 +182,91 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   }
   r.seams = seams;
   SurfaceMesh s = compact(pos, tris, seam);
+  // Bands can cross a rim that curls over, or each other, where facing loops are several voxels apart: untangle
+  // locally first (closure, manifoldness and genus are the zipper's and do not change).
+  bool crossing = false;
+  try {
+    crossing = o.untangle_iterations > 0 && self_intersects(s.vertices_lps_mm, s.triangles);
+  } catch (const TopologyError&) {
+    // not a manifold CGAL can hold: check_surface below names the problem
+  }
+  if (crossing) {
+    const UntangleResult u = untangle_surface(s, {.iterations = o.untangle_iterations});
+    r.untangled_pairs = u.pairs_before;
+    r.untangle_max_move_mm = u.max_move_mm;
+    s.vertices_lps_mm = u.positions;
+  }
   const SurfaceCheck before = check_surface(s);
-  if (!before.ok()) return "zipped surface before relaxation: " + before.problems();
+  if (!before.ok())
+    return "zipped surface before relaxation" +
+           (r.untangled_pairs > 0 ? " (" + std::to_string(r.untangled_pairs) + " crossing pairs, untangled)" : "") +
+           ": " + before.problems();
   const SeamSmoothingResult sm = smooth_seam(s, seam,
                                              {.rings = o.smoothing_rings,
                                               .iterations = o.smoothing_iterations,
                                               .step = o.smoothing_step,
                                               .taubin_mu = o.smoothing_taubin_mu});
   s.vertices_lps_mm = sm.positions;
-  const SurfaceCheck after = check_surface(s);
-  if (!after.ok()) return "zipped surface after relaxation: " + after.problems();
+  const SurfaceCheck relaxed = check_surface(s);
+  if (!relaxed.ok()) return "zipped surface after relaxation: " + relaxed.problems();
   r.smoothing_iterations = sm.iterations_done;
   r.smoothing_max_move_mm = sm.max_move_mm;
+  r.stitch_zipped_min_angle_deg = relaxed.min_angle_deg;
+  // The partial meshes keep the slivers of squeezed quad-spheres (the phantom's down to 0.12 deg), which TetGen,
+  // keeping the boundary, turns into slivers of its own: the stitched surface is meshed again through its own mask
+  // by the mask surface's Delaunay mesher and criteria (every angle >= 25 deg). Unlike the mask fallback nothing is
+  // filled or closed: the stitched bands have closed the contact gaps already.
+  if (o.stitch_resurface_below_deg > 0 && relaxed.min_angle_deg < o.stitch_resurface_below_deg) {
+    const double seam_reach_mm = median_edge_length_mm(s);
+    const PartialMesh stitched{s.vertices_lps_mm, s.triangles, std::vector<std::uint8_t>(s.vertices_lps_mm.size(), 0)};
+    std::string why;
+    for (const double closing_voxels : {0.0, 0.5, 1.0}) {
+      // Sheets of the surface closer than the mask's voxel merge in the mask; the smallest closing that removes the
+      // handles this leaves wins (the phantom, 2026-12-24: none gave genus 1, half a voxel genus 0).
+      MaskSurfaceResult ms;
+      const std::string label = "meshed again with closing " + format_mm(closing_voxels) + " voxels: ";
+      try {
+        ms = surface_from_union_mask({stitched}, {.voxel_mm = o.mask_voxel_rel * o.voxel_mm,
+                                                  .seam_gap_mm = 0.0,
+                                                  .closing_mm = closing_voxels * o.voxel_mm,
+                                                  .facet_size_rel = 1.0 / o.mask_voxel_rel,
+                                                  .facet_distance_rel = 0.25 / o.mask_voxel_rel});
+      } catch (const TopologyError& e) {
+        why += (why.empty() ? "" : "; ") + label + e.what();
+        continue;
+      }
+      if (const SurfaceCheck c = check_surface(ms.surface); !c.ok()) {
+        why += (why.empty() ? "" : "; ") + label + c.problems();
+        continue;
+      }
+      seam = vertices_near(ms.surface, s, seam, seam_reach_mm);
+      s = std::move(ms.surface);
+      r.stitch_resurfaced = true;
+      r.stitch_resurface_closing_voxels = closing_voxels;
+      break;
+    }
+    if (!r.stitch_resurfaced) return "stitched surface: " + why;
+    // The seam of the new surface is relaxed as the zipped one was (that one's relaxation stops early where the
+    // zipped bands nearly touch), now keeping every angle above stitch_smoothing_min_angle_deg.
+    const SeamSmoothingResult again = smooth_seam(s, seam,
+                                                  {.rings = o.smoothing_rings,
+                                                   .iterations = o.smoothing_iterations,
+                                                   .step = o.smoothing_step,
+                                                   .taubin_mu = o.smoothing_taubin_mu,
+                                                   .min_angle_deg = o.stitch_smoothing_min_angle_deg});
+    s.vertices_lps_mm = again.positions;
+    r.smoothing_iterations = again.iterations_done;
+    r.smoothing_max_move_mm = std::max(r.smoothing_max_move_mm, again.max_move_mm);
+  }
+  const std::string label = r.stitch_resurfaced ? "stitched surface, meshed again" : "zipped surface";
+  const SurfaceCheck after = check_surface(s);
+  if (!after.ok()) return label + ": " + after.problems();
+  if (after.min_angle_deg < o.stitch_min_angle_deg) {
+    std::ostringstream why;
+    why << label << ": smallest triangle angle " << after.min_angle_deg << " deg, below stitch_min_angle_deg "
+        << o.stitch_min_angle_deg << " (TetGen cannot keep such a boundary)";
+    return why.str();
+  }
   r.surface = std::move(s);
   r.seam_vertices = std::move(seam);
   r.path = AssemblePath::Stitch;

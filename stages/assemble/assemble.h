@@ -40,6 +40,11 @@ struct AssembleResult {
   double mask_closing_voxels = 0.0;      //!< mask-surface: the closing radius that gave a valid surface
   std::int64_t snapped_vertices = 0;     //!< mask-surface: vertices pulled onto a partial mesh (snap_to_parts)
   double snap_max_move_mm = 0.0;         //!< mask-surface: largest pull
+  std::int64_t untangled_pairs = 0;      //!< stitch: crossing face pairs of the zipped surface before untangling
+  double untangle_max_move_mm = 0.0;     //!< stitch: largest untangling move
+  bool stitch_resurfaced = false;        //!< stitch: meshed again through its own mask (stitch_resurface_below_deg)
+  double stitch_resurface_closing_voxels = 0.0;  //!< stitch: the closing of that mask (work voxels)
+  double stitch_zipped_min_angle_deg = 0.0;  //!< stitch: smallest angle of the zipped, relaxed surface
   int smoothing_iterations = 0;          //!< stitch: seam relaxation iterations kept
   double smoothing_max_move_mm = 0.0;
   DihedralStats dihedral;                //!< seam vs rest, on the final surface

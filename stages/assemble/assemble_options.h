@@ -22,8 +22,9 @@ struct PartialMesh {
 
 struct AssembleOptions {
   //! Loop pairing: two boundary loops of different meshes are paired only when the mean distance (mm) from each
-  //! loop's vertices to the nearest vertex of the other is at most this (contact gaps are 0-2 voxels).
-  double max_pair_distance_mm = 4.0;
+  //! loop's vertices to the nearest vertex of the other is at most this (contact gaps are 0-2 voxels, but contact
+  //! patches of different extent on the two sides leave the rims farther apart: the phantom's 4.2-4.3 mm).
+  double max_pair_distance_mm = 6.0;
   //! Loop pairing: at least this share of each loop's vertices must have their nearest foreign loop vertex on the
   //! partner loop (otherwise the loop faces several meshes, a junction the zipper does not handle). In (0, 1].
   double min_pair_share = 0.9;
@@ -34,6 +35,26 @@ struct AssembleOptions {
   //! this many vertices (a triple junction leaves about six); a larger hole fails the stitch. 0 = no junctions (the
   //! stitch pairs whole loops only).
   int junction_max_hole_vertices = 24;
+  //! Stitch: a zipped surface whose bands cross faces nearby (a rim that curls over, facing loops several voxels
+  //! apart) is untangled by local umbrella steps (untangle_surface in seam_smoothing.h), at most this many; 0 = off
+  //! (the stitch then fails on any crossing).
+  int untangle_iterations = 40;
+  //! Stitch: a zipped surface with an angle below this (degrees) is meshed again through its own mask (the
+  //! mask_voxel_rel grid) by the mask surface's Delaunay mesher and criteria, no seam filled, closed by 0, else 0.5,
+  //! else 1 voxel (the smallest that leaves no handle where two sheets come closer than the mask's voxel). The
+  //! partial meshes keep the slivers of squeezed quad-spheres (the phantom's down to 0.12 deg) that TetGen, keeping
+  //! the boundary, turns into slivers of its own (phantom, zipped triangles: radius-edge ratio up to 37-75; meshed
+  //! again: 1.62). Zipped surfaces without such angles keep their triangles (meshing again at half a voxel costs
+  //! fidelity: on the 1.5 mm fixtures up to 1.7 mm from the partial meshes, -1.4 % volume). 0 = never.
+  double stitch_resurface_below_deg = 10.0;
+  //! Stitch, meshed again: the new surface's seam is relaxed as the zipped one is (smoothing_*), the vertices of a
+  //! face a step would make an angle below this (degrees; the mesher's own bound), or below the face's angle before,
+  //! keeping their place in that step. Phantom, 2026-12-24, seam / rest dihedral p95 and TetGen's largest
+  //! radius-edge ratio (-q 1.5): 24 deg: 17.5 / 21.6 deg, 1.62; 20 deg: 17.2 / 21.5 deg, 1.97; 15 deg: 17.1 / 21.5
+  //! deg, 2.10; the mask surface: no seam, 1.73. 0 = unbounded.
+  double stitch_smoothing_min_angle_deg = 25.0;
+  //! Stitch: a result with a triangle angle below this (degrees) is refused and the fallbacks run. 0 = off.
+  double stitch_min_angle_deg = 1.0;
   //! Seam relaxation: umbrella smoothing of the seam vertices and this many rings around them (others fixed).
   int smoothing_rings = 2;
   int smoothing_iterations = 30;
@@ -85,6 +106,14 @@ struct AssembleOptions {
                     "junctions: shorter runs of loop vertices facing another mesh join their neighbour run"),
             integer("junction_max_hole_vertices", junction_max_hole_vertices, 0, 1000, "",
                     "junctions: fill the holes left between zipped arcs up to this size; 0 = whole loops only"),
+            integer("untangle_iterations", untangle_iterations, 0, 10000, "",
+                    "stitch: local umbrella steps that untangle crossing bands; 0 = off"),
+            real("stitch_resurface_below_deg", stitch_resurface_below_deg, 0.0, 30.0, "deg",
+                 "stitch: a zipped surface with an angle below this is meshed again through its mask; 0 = never"),
+            real("stitch_smoothing_min_angle_deg", stitch_smoothing_min_angle_deg, 0.0, 30.0, "deg",
+                 "stitch, meshed again: seam relaxation steps keep every angle above this; 0 = unbounded"),
+            real("stitch_min_angle_deg", stitch_min_angle_deg, 0.0, 30.0, "deg",
+                 "stitch: refuse a result with a triangle angle below this; 0 = off"),
             integer("smoothing_rings", smoothing_rings, 0, 100, "", "seam relaxation: rings around the seam"),
             integer("smoothing_iterations", smoothing_iterations, 0, 10000, "", "seam relaxation: iterations"),
             real("smoothing_step", smoothing_step, 1e-3, 1.0, "", "seam relaxation: Taubin lambda"),

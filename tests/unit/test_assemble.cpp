@@ -13,12 +13,14 @@
 #include <cmath>
 #include <iostream>
 #include <map>
+#include <random>
 
 #include "pipeline/errors.h"
 #include "stages/assemble/assemble.h"
 #include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
 #include "stages/assemble/remove_static.h"
+#include "stages/assemble/seam_smoothing.h"
 #include "stages/assemble/zipper.h"
 #include "stages/segment/quad_sphere.h"
 #include "support/cgal_oracle.h"
@@ -373,7 +375,9 @@ TEST_CASE("assemble: every contact fixture gives one valid surface close to its 
                 << " mm, dihedral seam median/p95 " << r.dihedral.seam_median_deg << "/" << r.dihedral.seam_p95_deg
                 << " vs rest " << r.dihedral.rest_median_deg << "/" << r.dihedral.rest_p95_deg << " deg ("
                 << r.dihedral.seam_edges << " seam edges), smoothing " << r.smoothing_iterations << " it, max move "
-                << r.smoothing_max_move_mm << " mm, " << r.wall_s << " s (deform " << f.deformed.wall_s << " s)\n";
+                << r.smoothing_max_move_mm << " mm, zipped min angle " << r.stitch_zipped_min_angle_deg
+                << " deg, meshed again " << r.stitch_resurfaced << ", " << r.wall_s << " s (deform "
+                << f.deformed.wall_s << " s)\n";
       CHECK(t.closed_oriented);
       CHECK(vertex_fans_ok(s.triangles, s.vertices_lps_mm.size()));
       CHECK(t.components == 1);
@@ -428,6 +432,98 @@ TEST_CASE("assemble: seam relaxation lowers the seam's dihedral angles", "[assem
     CHECK(relaxed.dihedral.seam_median_deg < raw.dihedral.seam_median_deg);
     CHECK(relaxed.dihedral.seam_p95_deg < raw.dihedral.seam_p95_deg);
   }
+}
+
+namespace {
+
+//! Smallest triangle angle (degrees) of each face.
+std::vector<double> face_min_angles(const std::vector<Vec3>& p, const std::vector<Triangle>& tris) {
+  std::vector<double> out;
+  for (const Triangle& t : tris) {
+    double m = 180;
+    for (int k = 0; k < 3; ++k) {
+      const Vec3 u = p[static_cast<std::size_t>(t[(k + 1) % 3])] - p[static_cast<std::size_t>(t[k])];
+      const Vec3 w = p[static_cast<std::size_t>(t[(k + 2) % 3])] - p[static_cast<std::size_t>(t[k])];
+      m = std::min(m, std::acos(std::clamp(dot(u, w) / (norm(u) * norm(w)), -1.0, 1.0)) * 180 / M_PI);
+    }
+    out.push_back(m);
+  }
+  return out;
+}
+
+}  // namespace
+
+// A sphere with a dent pushed through its far side: the umbrella steps pull the dent back until nothing crosses,
+// moving only vertices near the crossing faces.
+TEST_CASE("assemble: untangle_surface resolves a dent pushed through the far side, locally", "[assemble]") {
+  const QuadSphere q = make_quad_sphere(12);
+  SurfaceMesh s{"", place_sphere(q, {0, 0, 0}, 10.0), q.triangles};
+  // The vertex nearest +x and its first ring go 23 mm / 21 mm towards -x: through the sphere's far side (x = -10).
+  std::size_t apex = 0;
+  for (std::size_t v = 0; v < s.vertices_lps_mm.size(); ++v)
+    if (s.vertices_lps_mm[v][0] > s.vertices_lps_mm[apex][0]) apex = v;
+  std::vector<std::uint8_t> ring(s.vertices_lps_mm.size(), 0);
+  for (const Triangle& t : s.triangles)
+    if (t[0] == std::int32_t(apex) || t[1] == std::int32_t(apex) || t[2] == std::int32_t(apex))
+      for (std::int32_t v : t) ring[static_cast<std::size_t>(v)] = 1;
+  for (std::size_t v = 0; v < ring.size(); ++v)
+    if (ring[v]) s.vertices_lps_mm[v][0] -= v == apex ? 23.0 : 21.0;
+  REQUIRE(test::cgal_self_intersects(s.vertices_lps_mm, s.triangles));
+  const UntangleResult u = untangle_surface(s, {});
+  INFO("pairs " << u.pairs_before << " -> " << u.pairs_after << " in " << u.iterations_done << " steps, max move "
+                << u.max_move_mm << " mm");
+  CHECK(u.pairs_before > 0);
+  CHECK(u.pairs_after == 0);
+  CHECK_FALSE(test::cgal_self_intersects(u.positions, s.triangles));
+  // Local: vertices more than 8 mm from both places of the crossing faces (the dent's +x pole, the far side's -x
+  // pole) did not move.
+  std::int64_t far = 0, far_moved = 0;
+  const std::vector<Vec3> original = place_sphere(q, {0, 0, 0}, 10.0);
+  for (std::size_t v = 0; v < original.size(); ++v)
+    if (norm(original[v] - Vec3{10, 0, 0}) > 8.0 && norm(original[v] - Vec3{-10, 0, 0}) > 8.0) {
+      ++far;
+      far_moved += u.positions[v] != s.vertices_lps_mm[v];
+    }
+  CHECK(far > 300);
+  CHECK(far_moved == 0);
+  // A clean surface is returned as it is; bad options are named.
+  const SurfaceMesh clean{"", original, q.triangles};
+  const UntangleResult c = untangle_surface(clean, {});
+  CHECK(c.pairs_before == 0);
+  CHECK(c.positions == original);
+  CHECK_THROWS_WITH(untangle_surface(clean, {.rings = 3, .max_rings = 2}),
+                    Catch::Contains("need 0 <= rings <= max_rings"));
+}
+
+// With min_angle_deg the relaxation keeps every face at or above min(bound, its angle before); without it the same
+// steps on a noisy sphere thin some face below the bound (so the bound is what holds them).
+TEST_CASE("assemble: seam relaxation with an angle bound keeps every face above it", "[assemble]") {
+  const QuadSphere q = make_quad_sphere(16);
+  SurfaceMesh s{"", place_sphere(q, {0, 0, 0}, 20.0), q.triangles};
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> U(-0.35, 0.35);
+  for (Vec3& p : s.vertices_lps_mm) p = p + Vec3{U(rng), U(rng), U(rng)};
+  std::vector<std::int32_t> seam;  // a band around the equator z = 0
+  for (std::size_t v = 0; v < s.vertices_lps_mm.size(); ++v)
+    if (std::abs(s.vertices_lps_mm[v][2]) < 2.0) seam.push_back(static_cast<std::int32_t>(v));
+  const std::vector<double> before = face_min_angles(s.vertices_lps_mm, s.triangles);
+  const double bound = 30.0;
+  const SeamSmoothingResult free = smooth_seam(s, seam, {.rings = 2, .iterations = 20, .taubin_mu = 0.0});
+  const SeamSmoothingResult held =
+      smooth_seam(s, seam, {.rings = 2, .iterations = 20, .taubin_mu = 0.0, .min_angle_deg = bound});
+  const std::vector<double> a_free = face_min_angles(free.positions, s.triangles);
+  const std::vector<double> a_held = face_min_angles(held.positions, s.triangles);
+  std::int64_t thinned_free = 0, thinned_held = 0;
+  for (std::size_t f = 0; f < before.size(); ++f) {
+    const double limit = std::min(bound, before[f]) - 1e-9;
+    thinned_free += a_free[f] < limit;
+    thinned_held += a_held[f] < limit;
+  }
+  INFO("faces thinned below the bound: unbounded " << thinned_free << ", bounded " << thinned_held);
+  CHECK(thinned_free > 0);
+  CHECK(thinned_held == 0);
+  CHECK(held.iterations_done > 0);
+  CHECK(held.max_move_mm > 0.05);  // it still smooths
 }
 
 TEST_CASE("assemble: the union fallback alone also gives a valid surface for two meshes", "[assemble]") {

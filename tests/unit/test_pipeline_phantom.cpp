@@ -3,6 +3,7 @@
 // outward, no self-intersection: CGAL via the validation module and the tests' own CGAL oracle), close to the
 // segment stage's partial meshes, and the tet mesh read back from its Gmsh file with the tet quality module (no
 // inverted element, volume equal to the surface's).
+#include <cmath>
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -36,7 +37,19 @@ TEST_CASE("psmesh run on the phantom: watertight liver surface and a valid tet m
                                       << organ.at("partial_meshes_volume_ml") << " mL + contact gap "
                                       << organ.at("contact_gap").at("volume_ml") << " mL ("
                                       << organ.at("volume_vs_parts_and_gap_pct") << " %), distance to them max "
-                                      << organ.at("distance_to_partial_meshes_mm").at("max") << " mm");
+                                      << organ.at("distance_to_partial_meshes_mm").at("max") << " mm, from them max "
+                                      << organ.at("distance_from_partial_meshes_max_mm") << " mm, seam / rest "
+                                      << "dihedral p95 " << organ.at("seam_dihedral_deg").at("seam_p95") << " / "
+                                      << organ.at("seam_dihedral_deg").at("rest_p95") << " deg");
+  // The four spheres stitch (facing arcs 4.3 mm apart, bands untangled where they cross the meshes beside them) and,
+  // the partial meshes keeping slivers, the stitched surface is meshed again through its own mask.
+  INFO(organ.at("fallback_reason").get<std::string>());
+  CHECK(organ.at("path") == "stitch");
+  CHECK(organ.at("stitch_resurfaced") == true);
+  CHECK(std::abs(organ.at("volume_vs_parts_and_gap_pct").get<double>()) < 1.0);
+  CHECK(organ.at("seam_dihedral_deg").at("seam_p95").get<double>() <=
+        organ.at("seam_dihedral_deg").at("rest_p95").get<double>());
+  CHECK(organ.at("validation").at("min_angle_deg").get<double>() >= 20.0);
 
   // The surface, read back: a valid organ surface by the validation module and by CGAL directly.
   const PlyMesh ply = read_ply(out / "liver_surface.ply");
