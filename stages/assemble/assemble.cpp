@@ -214,15 +214,15 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   r.stitch_zipped_min_angle_deg = relaxed.min_angle_deg;
   // The partial meshes keep the slivers of squeezed quad-spheres (the phantom's down to 0.12 deg), which TetGen,
   // keeping the boundary, turns into slivers of its own: the stitched surface is meshed again through its own mask
-  // by the mask surface's Delaunay mesher and criteria (every angle >= 25 deg). Unlike the mask fallback nothing is
-  // filled or closed: the stitched bands have closed the contact gaps already.
+  // by the mask surface's Delaunay mesher and criteria (every angle >= 25 deg). Unlike the mask fallback no seam is
+  // filled and the closing is at most a voxel: the stitched bands have closed the contact gaps already.
   if (o.stitch_resurface_below_deg > 0 && relaxed.min_angle_deg < o.stitch_resurface_below_deg) {
     const double seam_reach_mm = median_edge_length_mm(s);
     const PartialMesh stitched{s.vertices_lps_mm, s.triangles, std::vector<std::uint8_t>(s.vertices_lps_mm.size(), 0)};
     std::string why;
     for (const double closing_voxels : {0.0, 0.5, 1.0}) {
       // Sheets of the surface closer than the mask's voxel merge in the mask; the smallest closing that removes the
-      // handles this leaves wins (the phantom, 2026-12-24: none gave genus 1, half a voxel genus 0).
+      // handles this leaves wins (the phantom, 2026-12-24: no closing gave genus 1, half a voxel genus 0).
       MaskSurfaceResult ms;
       const std::string label = "meshed again with closing " + format_mm(closing_voxels) + " voxels: ";
       try {
