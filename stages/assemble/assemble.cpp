@@ -259,7 +259,7 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
     r.smoothing_max_move_mm = std::max(r.smoothing_max_move_mm, again.max_move_mm);
   }
   const std::string label = r.stitch_resurfaced ? "stitched surface, meshed again" : "zipped surface";
-  const SurfaceCheck after = check_surface(s);
+  const SurfaceCheck after = r.stitch_resurfaced ? check_surface(s) : relaxed;  // else s is the relaxed surface
   if (!after.ok()) return label + ": " + after.problems();
   if (after.min_angle_deg < o.stitch_min_angle_deg) {
     std::ostringstream why;
