@@ -12,6 +12,7 @@
 #include "pipeline/errors.h"
 #include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
+#include "stages/assemble/mesh_checks.h"
 #include "stages/assemble/snap_to_parts.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
@@ -49,18 +50,6 @@ std::string format_mm(double x) {
   std::ostringstream s;
   s << x;
   return s.str();
-}
-
-//! Median edge length (mm) of `s` (1 mm without faces).
-double median_edge_length_mm(const SurfaceMesh& s) {
-  std::vector<double> e;
-  for (const Triangle& t : s.triangles)
-    for (int k = 0; k < 3; ++k)
-      e.push_back(norm(s.vertices_lps_mm[static_cast<std::size_t>(t[k])] -
-                       s.vertices_lps_mm[static_cast<std::size_t>(t[(k + 1) % 3])]));
-  if (e.empty()) return 1.0;
-  std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
-  return e[e.size() / 2];
 }
 
 //! The vertices of `to` within `reach` mm of one of the `marked` vertices of `from` (a hash grid of cell `reach`):
@@ -217,7 +206,7 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   // by the mask surface's Delaunay mesher and criteria (every angle >= 25 deg). Unlike the mask fallback no seam is
   // filled and the closing is at most a voxel: the stitched bands have closed the contact gaps already.
   if (o.stitch_resurface_below_deg > 0 && relaxed.min_angle_deg < o.stitch_resurface_below_deg) {
-    const double seam_reach_mm = median_edge_length_mm(s);
+    const double seam_reach_mm = median_or(face_edge_lengths_mm(s.vertices_lps_mm, s.triangles), 1.0);
     const PartialMesh stitched{s.vertices_lps_mm, s.triangles, std::vector<std::uint8_t>(s.vertices_lps_mm.size(), 0)};
     std::string why;
     for (const double closing_voxels : {0.0, 0.5, 1.0}) {

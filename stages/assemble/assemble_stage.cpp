@@ -49,14 +49,17 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
     const double spacing = 0.5 * voxel_mm;
     const SurfaceDistance to_parts = surface_distance(r.surface, partial_surfaces, spacing);
     // Back from the partial meshes, over their faces without a static vertex: the contact patches end up inside.
-    double back_mm = 0.0;
+    SurfaceMesh free_parts{organ, {}, {}};
     for (const PartialMesh& p : parts) {
-      SurfaceMesh free_part{organ, p.vertices_lps_mm, {}};
+      const auto offset = static_cast<std::int32_t>(free_parts.vertices_lps_mm.size());
+      free_parts.vertices_lps_mm.insert(free_parts.vertices_lps_mm.end(), p.vertices_lps_mm.begin(),
+                                        p.vertices_lps_mm.end());
       for (const auto& t : p.triangles)
-        if (!p.is_static[t[0]] && !p.is_static[t[1]] && !p.is_static[t[2]]) free_part.triangles.push_back(t);
-      if (!free_part.triangles.empty())
-        back_mm = std::max(back_mm, surface_distance(free_part, {r.surface}, spacing).max_mm);
+        if (!p.is_static[t[0]] && !p.is_static[t[1]] && !p.is_static[t[2]])
+          free_parts.triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
     }
+    const double back_mm =
+        free_parts.triangles.empty() ? 0.0 : surface_distance_max(free_parts, {r.surface}, spacing).max_mm;
     part.report(0.8);
 
     const std::string stem = file_stem(organ);

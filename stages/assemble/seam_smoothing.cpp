@@ -99,6 +99,15 @@ SeamSmoothingResult smooth_seam(const SurfaceMesh& mesh, const std::vector<std::
   SeamSmoothingResult res;
   res.positions = mesh.vertices_lps_mm;
   res.moved_vertices = std::count(active.begin(), active.end(), std::uint8_t{1});
+  // From an intersection-free start every accepted step keeps the surface intersection-free, so a step need only be
+  // checked where it moved faces; a start that self-intersects is checked whole every step (as its verdict is).
+  const bool clean_start = options.iterations == 0 || !self_intersects(res.positions, mesh.triangles);
+  // The candidates are collected again when a vertex has moved more than the seam's median edge since.
+  MovedFaceCheck check(mesh.triangles, active,
+                       median_or(face_edge_lengths_mm(mesh.vertices_lps_mm, mesh.triangles, active), 0.0));
+  auto crosses = [&](const std::vector<Vec3>& trial) {
+    return clean_start ? check.intersects(trial) : self_intersects(trial, mesh.triangles);
+  };
   double step = options.step;
   for (int it = 0; it < options.iterations; ++it) {
     bool accepted = false;
@@ -116,7 +125,7 @@ SeamSmoothingResult smooth_seam(const SurfaceMesh& mesh, const std::vector<std::
       };
       umbrella(step);
       if (options.taubin_mu < 0) umbrella(options.taubin_mu * step / options.step);
-      if (!set_back_thin(trial, res.positions) && !self_intersects(trial, mesh.triangles)) {
+      if (!set_back_thin(trial, res.positions) && !crosses(trial)) {
         res.positions = std::move(trial);
         accepted = true;
       } else {

@@ -57,16 +57,14 @@ SurfaceMesh from_cgal(const CMesh& m) {
   return s;
 }
 
+//! Median edge length (mm) over all the partial meshes' faces (1 mm without faces).
 double median_edge_mm(const std::vector<PartialMesh>& meshes) {
   std::vector<double> e;
-  for (const PartialMesh& m : meshes)
-    for (const Triangle& t : m.triangles)
-      for (int k = 0; k < 3; ++k)
-        e.push_back(norm(m.vertices_lps_mm[static_cast<std::size_t>(t[k])] -
-                         m.vertices_lps_mm[static_cast<std::size_t>(t[(k + 1) % 3])]));
-  if (e.empty()) return 1.0;
-  std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
-  return e[e.size() / 2];
+  for (const PartialMesh& m : meshes) {
+    const std::vector<double> l = face_edge_lengths_mm(m.vertices_lps_mm, m.triangles);
+    e.insert(e.end(), l.begin(), l.end());
+  }
+  return median_or(std::move(e), 1.0);
 }
 
 //! The component of largest signed volume; the others (cavities left where 3+ meshes meet, negative volume, or

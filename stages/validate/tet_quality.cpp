@@ -322,12 +322,20 @@ BoundaryConformity check_boundary(const TetMesh& mesh, const std::vector<Surface
   Tree tree(tris.begin(), tris.end());
   tree.accelerate_distance_queries();
   const auto& X = mesh.vertices_lps_mm;
+  // Each boundary vertex is measured once (it has several faces), each face's centroid on its own.
+  std::vector<double> vertex_mm(X.size(), -1.0);
+  auto distance = [&](const Vec3& p) {
+    return std::sqrt(CGAL::to_double(tree.squared_distance(K::Point_3(p[0], p[1], p[2]))));
+  };
   for (const TetBoundaryFace& f : faces) {
     (f.other_organ < 0 ? out.boundary_faces : out.interface_faces)++;
     const Vec3 c = (1.0 / 3.0) * (X[f.vertices[0]] + X[f.vertices[1]] + X[f.vertices[2]]);
-    double worst = 0;
-    for (const Vec3& p : {X[f.vertices[0]], X[f.vertices[1]], X[f.vertices[2]], c})
-      worst = std::max(worst, std::sqrt(CGAL::to_double(tree.squared_distance(K::Point_3(p[0], p[1], p[2])))));
+    double worst = distance(c);
+    for (const auto v : f.vertices) {
+      double& d = vertex_mm[static_cast<std::size_t>(v)];
+      if (d < 0) d = distance(X[static_cast<std::size_t>(v)]);
+      worst = std::max(worst, d);
+    }
     out.max_distance_mm = std::max(out.max_distance_mm, worst);
     out.faces_off_surface += worst > tol_mm;
   }

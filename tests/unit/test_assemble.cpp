@@ -19,6 +19,7 @@
 #include "stages/assemble/assemble.h"
 #include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
+#include "stages/assemble/mesh_checks.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
 #include "stages/assemble/zipper.h"
@@ -493,6 +494,42 @@ TEST_CASE("assemble: untangle_surface resolves a dent pushed through the far sid
   CHECK(c.positions == original);
   CHECK_THROWS_WITH(untangle_surface(clean, {.rings = 3, .max_rings = 2}),
                     Catch::Contains("need 0 <= rings <= max_rings"));
+}
+
+// From an intersection-free sphere, random steps of a cap's vertices (small ones, and pushes through the far side):
+// the moved-face check gives the whole-surface verdict every time, also after moves beyond its margin.
+TEST_CASE("assemble: the moved-face self-intersection check equals the whole-surface check", "[assemble]") {
+  const QuadSphere q = make_quad_sphere(10);
+  const std::vector<Vec3> base = place_sphere(q, {0, 0, 0}, 10.0);
+  std::vector<std::uint8_t> moved(base.size(), 0);
+  for (std::size_t v = 0; v < base.size(); ++v) moved[v] = base[v][0] > 6.0;  // a cap around +x
+  MovedFaceCheck check(q.triangles, moved, 1.0);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  std::vector<Vec3> clean = base;
+  int crossing = 0, clean_steps = 0;
+  for (int step = 0; step < 40; ++step) {
+    std::vector<Vec3> trial = clean;
+    // Mostly a coherent inward step up to 0.4 mm with a little noise; every fifth step a push of 4-14 mm (through
+    // x = -10 for some vertices).
+    const double size = step % 5 == 4 ? 9.0 : 0.2, shift = size * (1 + 0.5 * U(rng));
+    for (std::size_t v = 0; v < trial.size(); ++v)
+      if (moved[v]) trial[v] = trial[v] + Vec3{-shift - (step % 5 == 4 ? 5.0 * U(rng) : 0.0), 0.02 * U(rng), 0.02 * U(rng)};
+    const bool whole = test::cgal_self_intersects(trial, q.triangles);
+    INFO("step " << step);
+    CHECK(check.intersects(trial) == whole);
+    if (whole) ++crossing;
+    else clean = trial, ++clean_steps;
+  }
+  INFO(crossing << " crossing trials, " << clean_steps << " clean ones, " << check.rebases() << " collections");
+  CHECK(crossing > 0);
+  CHECK(clean_steps > 0);
+  CHECK(check.rebases() > 1);                       // moves beyond the margin collected the candidates again
+  CHECK(check.candidates() < q.triangles.size());  // and not every face is checked
+  std::vector<std::uint8_t> bad = moved;
+  bad.pop_back();
+  CHECK_THROWS_WITH(MovedFaceCheck(q.triangles, bad, 0.5), Catch::Contains("index out of range"));
+  CHECK_THROWS_WITH(MovedFaceCheck(q.triangles, moved, -1.0), Catch::Contains("margin_mm must be >= 0"));
 }
 
 // With min_angle_deg the relaxation keeps every face at or above min(bound, its angle before); without it the same

@@ -559,6 +559,81 @@ TEST_CASE("surface distance: icosphere vs a scaled copy within the chord error",
   CHECK(surface_distance(inner, {north, south}, 0.5).max_mm == Approx(io.max_mm));
 }
 
+namespace {
+
+//! Closest-point distance from p to triangle abc (Ericson, Real-Time Collision Detection 5.1.5), by hand.
+double point_triangle_mm(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return norm(p - a);
+  const Vec3 bp = p - b;
+  const double d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return norm(p - b);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return norm(p - (a + (d1 / (d1 - d3)) * ab));
+  const Vec3 cp = p - c;
+  const double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return norm(p - c);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return norm(p - (a + (d2 / (d2 - d6)) * ac));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return norm(p - (b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)));
+  const double den = 1.0 / (va + vb + vc);
+  return norm(p - (a + (vb * den) * ab + (vc * den) * ac));
+}
+
+}  // namespace
+
+TEST_CASE("surface distance: the pruned max and the mean equal brute force over every sample", "[validate]") {
+  // Noisy spheres against a noisy, shifted, flattened one: the max lies on a face interior or edge, not a corner.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> noise(-0.4, 0.4);
+  for (int trial = 0; trial < 3; ++trial) {
+    SurfaceMesh from = icosphere(2, 10.0), to = icosphere(3, 9.0, {1.5, -0.5 * trial, 0.8});
+    for (Vec3& v : from.vertices_lps_mm) v = v + Vec3{noise(rng), noise(rng), noise(rng)};
+    for (Vec3& v : to.vertices_lps_mm) v = Vec3{v[0], v[1], 0.6 * v[2]} + Vec3{noise(rng), noise(rng), noise(rng)};
+    const double spacing = 0.9;
+    // The documented sample set, each distance by brute force over every target triangle.
+    auto dist = [&](const Vec3& p) {
+      double d = std::numeric_limits<double>::infinity();
+      for (const auto& t : to.triangles)
+        d = std::min(d, point_triangle_mm(p, to.vertices_lps_mm[t[0]], to.vertices_lps_mm[t[1]], to.vertices_lps_mm[t[2]]));
+      return d;
+    };
+    double max = 0, sum = 0, sq = 0, weight = 0;
+    std::int64_t samples = static_cast<std::int64_t>(from.vertices_lps_mm.size());
+    for (const Vec3& v : from.vertices_lps_mm) max = std::max(max, dist(v));
+    for (const auto& t : from.triangles) {
+      const auto& V = from.vertices_lps_mm;
+      const Vec3 a = V[t[0]], e1 = V[t[1]] - a, e2 = V[t[2]] - a;
+      const int n = std::max(1, int(std::ceil(std::max({norm(e1), norm(e2), norm(V[t[2]] - V[t[1]])}) / spacing)));
+      auto at = [&](double x, double y) { return a + (x / n) * e1 + (y / n) * e2; };
+      for (int x = 0; x <= n; ++x)
+        for (int y = 0; x + y <= n; ++y) max = std::max(max, dist(at(x, y))), samples += !(x == 0 && y == 0) && x != n && y != n;
+      const double w = 0.5 * norm(cross(e1, e2)) / (n * n);
+      for (int x = 0; x < n; ++x)
+        for (int y = 0; x + y < n; ++y)
+          for (int upper = 0; upper < (x + y + 1 < n ? 2 : 1); ++upper) {  // the sub-triangles' centroids
+            const double d = dist(upper ? at(x + 2.0 / 3, y + 2.0 / 3) : at(x + 1.0 / 3, y + 1.0 / 3));
+            max = std::max(max, d);
+            sum += w * d, sq += w * d * d, weight += w, ++samples;
+          }
+    }
+    const SurfaceDistance full = surface_distance(from, {to}, spacing), only = surface_distance_max(from, {to}, spacing);
+    INFO("trial " << trial);
+    CHECK(full.max_mm == Approx(max).epsilon(1e-12));
+    CHECK(only.max_mm == full.max_mm);
+    CHECK(only.worst_lps_mm == full.worst_lps_mm);
+    CHECK(full.mean_mm == Approx(sum / weight).epsilon(1e-12));
+    CHECK(full.rms_mm == Approx(std::sqrt(sq / weight)).epsilon(1e-12));
+    CHECK(only.mean_mm == 0.0);
+    CHECK(dist(full.worst_lps_mm) == Approx(full.max_mm).epsilon(1e-12));
+    // The bound prunes: fewer points than the documented sample set are queried.
+    CHECK(full.samples < samples);
+    CHECK(only.samples < full.samples);
+  }
+}
+
 TEST_CASE("dihedral angles: cube and icosahedron", "[validate]") {
   const SurfaceMesh c = cube();
   const std::vector<double> angles = dihedral_angles_deg(c);
