@@ -400,6 +400,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                               .mesh_first_candidate = mesh_first};
   };
   std::vector<double> meshed;  // closing radii (mm) already meshed
+  UnionMaskCache mask_cache;   // the union mask, for the calls on the same grid
   // Returns true when the surface of `ms` is valid (and takes it).
   auto accept = [&](MaskSurfaceResult& ms) {
     for (const auto& [mm, genus] : ms.screened_out)
@@ -440,7 +441,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     std::vector<double> left = factors;
     while (!done && options.try_mask_surface && !left.empty()) {
       // The configured closing is always meshed (as without the screen); only the escalations are screened.
-      MaskSurfaceResult ms = surface_from_union_mask(meshes, mask_options(left, true, meshed.empty()));
+      MaskSurfaceResult ms = surface_from_union_mask(meshes, mask_options(left, true, meshed.empty()), &mask_cache);
       const bool screened_out = ms.surface.triangles.empty();
       done = accept(ms);
       if (screened_out) break;
@@ -454,7 +455,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
       if (std::find_if(meshed.begin(), meshed.end(), [&](double m) { return std::abs(m - mm) < 1e-12; }) !=
           meshed.end())
         continue;
-      MaskSurfaceResult ms = surface_from_union_mask(meshes, mask_options({f}, false));
+      MaskSurfaceResult ms = surface_from_union_mask(meshes, mask_options({f}, false), &mask_cache);
       done = accept(ms);
       if (options.mask_closing_voxels == 0.0) break;
     }

@@ -287,7 +287,23 @@ std::int64_t voxel_genus(const Mask& m, int connectivity) {
   return components(m, 26) - (v - e + f - c);
 }
 
-MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& o) {
+struct UnionMaskCache::Entry {
+  Grid grid;
+  double seam_gap_mm = 0.0, anchor_mm = -1.0;
+  OrganMaskResult om;
+  Image<double> d_in;  //!< squared distance transform (mm^2) of om.mask
+};
+
+namespace {
+
+bool same_grid(const Grid& a, const Grid& b) {
+  return a.size == b.size && a.origin_mm == b.origin_mm && a.spacing_mm == b.spacing_mm && a.direction == b.direction;
+}
+
+}  // namespace
+
+MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& o,
+                                          UnionMaskCache* cache) {
   if (meshes.empty()) throw InvalidInput("surface_from_union_mask: no meshes");
   if (!(o.voxel_mm > 0.0) || !(o.seam_gap_mm >= 0.0) || !(o.blur_sigma_voxels >= 0.0) || !(o.facet_size_rel > 0.0) ||
       !(o.facet_distance_rel > 0.0) || !(o.facet_angle_deg > 0.0 && o.facet_angle_deg <= 30.0))
@@ -314,22 +330,39 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     grid.origin_mm[a] = lo[a] - margin;
     grid.size[a] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a] + 2.0 * margin) / h)) + 1;
   }
-  OrganMaskOptions mo{.seam_gap_mm = o.seam_gap_mm};
-  if (o.seam_anchor_mm >= 0.0 && meshes.size() > 1) {
-    for (const PartialMesh& p : meshes) {
-      std::vector<Vec3> anchors;
-      for (std::size_t v = 0; v < p.vertices_lps_mm.size() && v < p.is_static.size(); ++v)
-        if (p.is_static[v]) anchors.push_back(p.vertices_lps_mm[v]);
-      mo.seam_anchors.push_back(std::move(anchors));
+  const bool anchored = o.seam_anchor_mm >= 0.0 && meshes.size() > 1;
+  const double anchor_mm = anchored ? o.seam_anchor_mm : -1.0;
+  std::shared_ptr<const UnionMaskCache::Entry> union_mask;
+  if (cache && cache->entry && same_grid(cache->entry->grid, grid) && cache->entry->seam_gap_mm == o.seam_gap_mm &&
+      cache->entry->anchor_mm == anchor_mm) {
+    union_mask = cache->entry;
+    ++cache->reuses;
+  } else {
+    OrganMaskOptions mo{.seam_gap_mm = o.seam_gap_mm};
+    if (anchored) {
+      for (const PartialMesh& p : meshes) {
+        std::vector<Vec3> anchors;
+        for (std::size_t v = 0; v < p.vertices_lps_mm.size() && v < p.is_static.size(); ++v)
+          if (p.is_static[v]) anchors.push_back(p.vertices_lps_mm[v]);
+        mo.seam_anchors.push_back(std::move(anchors));
+      }
+      mo.anchor_radius_mm = o.seam_anchor_mm;
     }
-    mo.anchor_radius_mm = o.seam_anchor_mm;
+    auto e = std::make_shared<UnionMaskCache::Entry>();
+    e->grid = grid;
+    e->seam_gap_mm = o.seam_gap_mm;
+    e->anchor_mm = anchor_mm;
+    e->om = organ_mask(closed, grid, mo);
+    // One dilation distance serves every closing; only the erosion is per radius.
+    if (e->om.union_voxels + e->om.seam_voxels > 0) e->d_in = squared_distance_transform_mm2(e->om.mask);
+    union_mask = e;
+    if (cache) cache->entry = union_mask;
   }
-  OrganMaskResult om = organ_mask(closed, grid, mo);
+  const OrganMaskResult& om = union_mask->om;
+  const Image<double>& d_in = union_mask->d_in;
   MaskSurfaceResult result;
   result.mask_voxels = om.union_voxels + om.seam_voxels;
   if (result.mask_voxels == 0) throw TopologyError("surface_from_union_mask: the union mask is empty");
-  // One dilation distance serves every closing; only the erosion is per radius.
-  const Image<double> d_in = squared_distance_transform_mm2(om.mask);
   for (std::size_t c = 0; c < closings.size(); ++c) {
     const Volume field = closed_field(om.mask, o, closings[c], &d_in, result);
     result.closing_mm = closings[c];

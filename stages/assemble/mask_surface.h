@@ -4,6 +4,7 @@
 // little and its 0.5 level is meshed by CGAL's Delaunay surface mesher (Mesh_3 on the implicit function, manifold
 // option), which guarantees a closed 2-manifold, intersection-free surface whatever the contact configuration. It
 // gives up the partial meshes' vertices and quad-sphere structure, so it runs only when stitching and the union fail.
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -56,9 +57,20 @@ struct MaskSurfaceResult {
 //! \throw psm::InvalidInput for another connectivity.
 std::int64_t voxel_genus(const Mask& mask, int connectivity = 26);
 
+//! The union mask of one set of partial meshes and its dilation distance, kept between surface_from_union_mask calls
+//! that land on the same grid with the same seam fill (the assemble stage tries several closings in turn). One cache
+//! serves one set of meshes: the caller must not pass it with other meshes.
+struct UnionMaskCache {
+  struct Entry;
+  std::shared_ptr<const Entry> entry;  //!< the last union computed
+  int reuses = 0;                      //!< calls that took it instead of computing it again
+};
+
 //! \throw psm::InvalidInput (no meshes, bad options), psm::TopologyError when the mask is empty or the mesher
-//! yields no closed surface.
-MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& options);
+//! yields no closed surface. With `cache`, the union mask and its distance transform come from it when its grid and
+//! seam fill match (the same surface as without), and are stored in it otherwise.
+MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& options,
+                                          UnionMaskCache* cache = nullptr);
 
 //! The same meshing of a binary mask on its own grid (e.g. a reference segmentation on an exam's grid, anisotropic or
 //! oblique): closing by options.closing_mm, cavities filled, blurred by blur_sigma_voxels along each axis, facets

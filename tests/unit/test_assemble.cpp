@@ -604,6 +604,40 @@ TEST_CASE("assemble: the union-mask surface alone gives a valid surface near the
   }
 }
 
+// The union mask kept between calls on the same grid gives the surface computed without it, and a call with another
+// grid or seam fill computes (and keeps) its own.
+TEST_CASE("assemble: the union-mask cache gives the same surfaces and is taken only on the same grid", "[assemble]") {
+  const test::ContactFixture& f = test::contact_fixture("two");
+  const std::vector<PartialMesh> parts = partial_meshes_of(f.deformed, 0);
+  MaskSurfaceOptions o{.voxel_mm = 0.5 * f.voxel_mm, .seam_gap_mm = 3.0 * f.voxel_mm, .seam_anchor_mm = 0.0,
+                       .closing_candidates_mm = {1.0 * f.voxel_mm, 4.0 * f.voxel_mm}};
+  const MaskSurfaceResult plain = surface_from_union_mask(parts, o);
+  UnionMaskCache cache;
+  const MaskSurfaceResult first = surface_from_union_mask(parts, o, &cache);
+  CHECK(cache.reuses == 0);
+  REQUIRE(cache.entry);
+  const MaskSurfaceResult again = surface_from_union_mask(parts, o, &cache);
+  CHECK(cache.reuses == 1);
+  for (const MaskSurfaceResult* r : {&first, &again}) {
+    CHECK(r->surface.vertices_lps_mm == plain.surface.vertices_lps_mm);
+    CHECK(r->surface.triangles == plain.surface.triangles);
+    CHECK(r->mask_voxels == plain.mask_voxels);
+  }
+  // Another seam fill on the same grid, then another grid (one candidate: a smaller margin): computed again.
+  MaskSurfaceOptions wider = o;
+  wider.seam_gap_mm = 4.0 * f.voxel_mm;
+  const MaskSurfaceResult w = surface_from_union_mask(parts, wider, &cache);
+  CHECK(cache.reuses == 1);
+  CHECK(w.mask_voxels > plain.mask_voxels);
+  MaskSurfaceOptions one = o;
+  one.closing_candidates_mm = {1.0 * f.voxel_mm};
+  const MaskSurfaceResult a = surface_from_union_mask(parts, one, &cache);
+  const MaskSurfaceResult b = surface_from_union_mask(parts, one);
+  CHECK(cache.reuses == 1);
+  CHECK(a.surface.triangles == b.surface.triangles);
+  CHECK(a.surface.vertices_lps_mm == b.surface.vertices_lps_mm);
+}
+
 TEST_CASE("assemble: voxel_genus counts the handles of closed voxel sets", "[assemble]") {
   Grid g;
   g.size = {20, 14, 9};
