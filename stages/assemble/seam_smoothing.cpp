@@ -42,6 +42,18 @@ std::vector<std::vector<std::int32_t>> vertex_neighbours(const SurfaceMesh& mesh
   return nb;
 }
 
+//! Flags the vertices up to `rings` edge rings beyond `front` (flagged already) in `active`; `front` is consumed.
+void grow_by_rings(const std::vector<std::vector<std::int32_t>>& nb, int rings, std::vector<std::uint8_t>& active,
+                   std::vector<std::int32_t>& front) {
+  for (int r = 0; r < rings; ++r) {
+    std::vector<std::int32_t> next;
+    for (std::int32_t v : front)
+      for (std::int32_t w : nb[static_cast<std::size_t>(v)])
+        if (!active[static_cast<std::size_t>(w)]) active[static_cast<std::size_t>(w)] = 1, next.push_back(w);
+    front = std::move(next);
+  }
+}
+
 }  // namespace
 
 SeamSmoothingResult smooth_seam(const SurfaceMesh& mesh, const std::vector<std::int32_t>& seam_vertices,
@@ -60,13 +72,7 @@ SeamSmoothingResult smooth_seam(const SurfaceMesh& mesh, const std::vector<std::
     if (v < 0 || static_cast<std::size_t>(v) >= nv) throw InvalidInput("smooth_seam: seam index out of range");
     if (!active[static_cast<std::size_t>(v)]) active[static_cast<std::size_t>(v)] = 1, front.push_back(v);
   }
-  for (int r = 0; r < options.rings; ++r) {
-    std::vector<std::int32_t> next;
-    for (std::int32_t v : front)
-      for (std::int32_t w : nb[static_cast<std::size_t>(v)])
-        if (!active[static_cast<std::size_t>(w)]) active[static_cast<std::size_t>(w)] = 1, next.push_back(w);
-    front = std::move(next);
-  }
+  grow_by_rings(nb, options.rings, active, front);
   // Faces touching a moving vertex, and their bound: min(min_angle_deg, their smallest angle now).
   std::vector<std::size_t> watched;
   std::vector<double> bound;
@@ -169,13 +175,7 @@ UntangleResult untangle_surface(const SurfaceMesh& mesh, const UntangleOptions& 
       for (std::int32_t f : {a, b})
         for (std::int32_t v : mesh.triangles[static_cast<std::size_t>(f)])
           if (!active[static_cast<std::size_t>(v)]) active[static_cast<std::size_t>(v)] = 1, front.push_back(v);
-    for (int r = 0; r < rings; ++r) {
-      std::vector<std::int32_t> next;
-      for (std::int32_t v : front)
-        for (std::int32_t w : nb[static_cast<std::size_t>(v)])
-          if (!active[static_cast<std::size_t>(w)]) active[static_cast<std::size_t>(w)] = 1, next.push_back(w);
-      front = std::move(next);
-    }
+    grow_by_rings(nb, rings, active, front);
     std::vector<Vec3> trial = res.positions;
     for (std::size_t v = 0; v < nv; ++v) {
       if (!active[v] || nb[v].empty()) continue;
