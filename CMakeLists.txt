@@ -86,6 +86,24 @@ add_subdirectory(samples)
 add_subdirectory(export)
 add_subdirectory(simulator_adapters)
 
+# Unity batches for the library, one per folder, of the files that include no CGAL header: each batch parses the
+# standard library, nlohmann/json and Eigen once instead of once per file (about half their compile time). The CGAL
+# files are the heavy template instantiations; they compile alone. So two files of one folder define no two
+# file-scope helpers of one name.
+get_target_property(_psmesh_lib_sources psmesh_lib SOURCES)
+foreach(_src IN LISTS _psmesh_lib_sources)
+  if(NOT IS_ABSOLUTE "${_src}" OR NOT _src MATCHES "[.]cpp$")
+    continue()
+  endif()
+  file(STRINGS "${_src}" _cgal REGEX "^#include <CGAL/" LIMIT_COUNT 1)
+  if(NOT _cgal)
+    file(RELATIVE_PATH _rel "${CMAKE_CURRENT_SOURCE_DIR}" "${_src}")
+    get_filename_component(_group "${_rel}" DIRECTORY)
+    set_source_files_properties("${_src}" PROPERTIES UNITY_GROUP "${_group}")
+  endif()
+endforeach()
+set_target_properties(psmesh_lib PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+
 # The CLI's commands (also linked by the tests, which call them directly) and the executable.
 add_library(psmesh_cli_commands STATIC pipeline/cli/commands.cpp pipeline/cli/slicer_module.cpp pipeline/cli/batch.cpp
   pipeline/cli/batch_manifest.cpp pipeline/cli/batch_summary.cpp)

@@ -3,8 +3,8 @@
 // leak or unbounded cache shows as a rising curve.
 //
 //   build/psmesh phantom -o /tmp/soak/ph --size 96 80 32 --spacing 1.8 1.8 5
-//   build/bench/bench_soak /tmp/soak/ph/phantom.nii.gz /tmp/soak/ph/liver_seeds.mrk.json /tmp/soak/out \
-//       --runs 200 --config tests/fixtures/fast_config.json --csv /tmp/soak/rss.csv
+//   build/bench/bench_soak /tmp/soak/ph/phantom.nii.gz /tmp/soak/ph/liver_seeds.mrk.json /tmp/soak/out
+//       --runs 200 --config tests/fixtures/fast_config.json --csv /tmp/soak/rss.csv (one command)
 //
 // (`make soak` does both.) Exit code 0 when every run succeeded and the resident memory after the last run is within
 // 10 % + 16 MiB of that after run 10 (the allocator's working set settles over the first runs); 1 otherwise.

@@ -1,6 +1,9 @@
 # Target-scoped compile options: warnings, -Werror under PSMESH_STRICT, sanitizers under PSMESH_SANITIZE.
 function(psmesh_target_options target)
-  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-deprecated-declarations)
+  # -Wno-missing-field-initializers: designated initializers of the options and result structs leave members with
+  # default member initializers out on purpose.
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-deprecated-declarations
+                                           -Wno-missing-field-initializers)
   if(PSMESH_STRICT)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

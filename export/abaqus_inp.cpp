@@ -24,7 +24,7 @@ constexpr int kMaxNumber = 20;  // CalculiX reads a real from the first 20 chara
 
 //! The shortest text that reads back as v, or when that is longer than 20 characters, v with as many significant digits
 //! as fit in 20 (>= 12 for coordinates below 1e100).
-std::string num(double v) {
+std::string abaqus_real(double v) {
   char b[64];
   const auto r = std::to_chars(b, b + sizeof b, v);
   if (r.ec == std::errc() && r.ptr - b <= kMaxNumber) return std::string(b, r.ptr);
@@ -74,7 +74,7 @@ std::string mesh_text(const TetMesh& m, const AbaqusInpOptions& options) {
   if (!m.vertices_lps_mm.empty()) o += "*NODE, NSET=NALL\n";
   for (std::size_t i = 0; i < m.vertices_lps_mm.size(); ++i) {
     const Vec3& p = m.vertices_lps_mm[i];
-    o += std::to_string(i + 1) + ", " + num(p[0]) + ", " + num(p[1]) + ", " + num(p[2]) + "\n";
+    o += std::to_string(i + 1) + ", " + abaqus_real(p[0]) + ", " + abaqus_real(p[1]) + ", " + abaqus_real(p[2]) + "\n";
   }
   if (!m.tets.empty()) o += "*ELEMENT, TYPE=C3D4, ELSET=EALL\n";
   for (std::size_t t = 0; t < m.tets.size(); ++t) {
@@ -154,11 +154,11 @@ CalculixDeck write_calculix_gravity_deck(const TetMesh& m, const std::filesystem
     const CalculixMaterial& mat = options.materials[i];
     const std::string which = "material " + std::to_string(i) + ": ";
     if (!(mat.youngs_modulus_mpa > 0) || !std::isfinite(mat.youngs_modulus_mpa))
-      throw bad(which + "Young's modulus " + num(mat.youngs_modulus_mpa) + " MPa is not > 0");
+      throw bad(which + "Young's modulus " + abaqus_real(mat.youngs_modulus_mpa) + " MPa is not > 0");
     if (!(mat.poisson_ratio > -1 && mat.poisson_ratio < 0.5))
-      throw bad(which + "Poisson ratio " + num(mat.poisson_ratio) + " is outside (-1, 0.5)");
+      throw bad(which + "Poisson ratio " + abaqus_real(mat.poisson_ratio) + " is outside (-1, 0.5)");
     if (!(mat.density_tonne_per_mm3 > 0) || !std::isfinite(mat.density_tonne_per_mm3))
-      throw bad(which + "density " + num(mat.density_tonne_per_mm3) + " t/mm^3 is not > 0");
+      throw bad(which + "density " + abaqus_real(mat.density_tonne_per_mm3) + " t/mm^3 is not > 0");
   }
   if (options.fixed_vertices.empty()) throw bad("no fixed vertices (the body would be free: no static solution)");
   std::set<std::int64_t> fixed;
@@ -172,7 +172,7 @@ CalculixDeck write_calculix_gravity_deck(const TetMesh& m, const std::filesystem
   const double gn = norm(g);
   if (!(gn > 0) || !std::isfinite(gn)) throw bad("gravity direction has zero or non-finite length");
   if (!(options.gravity_mm_per_s2 >= 0) || !std::isfinite(options.gravity_mm_per_s2))
-    throw bad("gravity " + num(options.gravity_mm_per_s2) + " mm/s^2 is negative or not finite");
+    throw bad("gravity " + abaqus_real(options.gravity_mm_per_s2) + " mm/s^2 is negative or not finite");
 
   std::vector<bool> used(nreg, false);
   for (std::int32_t r : m.region) used[r] = true;
@@ -186,12 +186,12 @@ CalculixDeck write_calculix_gravity_deck(const TetMesh& m, const std::filesystem
     if (!used[r]) continue;
     const CalculixMaterial& mat = options.materials[options.materials.size() == 1 ? 0 : r];
     const std::string& set = d.region_sets[r];
-    o += "*MATERIAL, NAME=M_" + set + "\n*ELASTIC\n" + num(mat.youngs_modulus_mpa) + ", " + num(mat.poisson_ratio) +
-         "\n*DENSITY\n" + num(mat.density_tonne_per_mm3) + "\n*SOLID SECTION, ELSET=" + set + ", MATERIAL=M_" + set +
+    o += "*MATERIAL, NAME=M_" + set + "\n*ELASTIC\n" + abaqus_real(mat.youngs_modulus_mpa) + ", " + abaqus_real(mat.poisson_ratio) +
+         "\n*DENSITY\n" + abaqus_real(mat.density_tonne_per_mm3) + "\n*SOLID SECTION, ELSET=" + set + ", MATERIAL=M_" + set +
          "\n";
   }
-  o += "*BOUNDARY\n" + d.fixed_set + ", 1, 3\n*STEP\n*STATIC\n*DLOAD\nEALL, GRAV, " + num(options.gravity_mm_per_s2) +
-       ", " + num(g[0] / gn) + ", " + num(g[1] / gn) + ", " + num(g[2] / gn) + "\n";
+  o += "*BOUNDARY\n" + d.fixed_set + ", 1, 3\n*STEP\n*STATIC\n*DLOAD\nEALL, GRAV, " + abaqus_real(options.gravity_mm_per_s2) +
+       ", " + abaqus_real(g[0] / gn) + ", " + abaqus_real(g[1] / gn) + ", " + abaqus_real(g[2] / gn) + "\n";
   o += "*NODE PRINT, NSET=NALL\nU\n*NODE PRINT, NSET=" + d.fixed_set +
        ", TOTALS=YES\nRF\n*NODE FILE\nU\n*EL FILE\nS\n"
        "*END STEP\n";

@@ -2,6 +2,7 @@
 #include "export/ply.h"
 
 #include "export/atomic_file.h"
+#include "export/binary_append.h"
 
 #include <bit>
 #include <cstring>
@@ -13,14 +14,7 @@
 namespace psm {
 namespace {
 
-static_assert(std::endian::native == std::endian::little, "psmesh writes little-endian PLY from a little-endian host");
 
-template <class T>
-void put(std::string& out, T v) {
-  char b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  out.append(b, sizeof(T));
-}
 
 template <class T>
 T get(const std::string& data, std::size_t& at, const std::filesystem::path& file) {
@@ -54,12 +48,12 @@ void write_ply(const PlyMesh& ply, const std::filesystem::path& file) {
   std::string out = h.str();
   out.reserve(out.size() + nv * 25 + m.triangles.size() * 13);
   for (std::size_t i = 0; i < nv; ++i) {
-    for (int a = 0; a < 3; ++a) put<double>(out, m.vertices_lps_mm[i][a]);
-    if (!ply.vertex_labels.empty()) put<std::uint8_t>(out, ply.vertex_labels[i]);
+    for (int a = 0; a < 3; ++a) append_binary<double>(out, m.vertices_lps_mm[i][a]);
+    if (!ply.vertex_labels.empty()) append_binary<std::uint8_t>(out, ply.vertex_labels[i]);
   }
   for (const auto& t : m.triangles) {
-    put<std::uint8_t>(out, 3);
-    for (std::int32_t v : t) put<std::int32_t>(out, v);
+    append_binary<std::uint8_t>(out, 3);
+    for (std::int32_t v : t) append_binary<std::int32_t>(out, v);
   }
   write_file_atomically(out, file);
 }

@@ -2,6 +2,7 @@
 // Minimal PNG encoder (8-bit RGB, zlib-compressed) for QA pictures.
 #include <cstdint>
 #include <filesystem>
+#include <string>
 #include <vector>
 
 namespace psm {
@@ -20,6 +21,11 @@ struct RgbImage {
 };
 
 //! \throw OutputError when the file cannot be written.
+//! The image as a PNG file's bytes (8-bit RGB, zlib level 9, each row filtered with the PNG filter of least absolute
+//! sum): the same image always gives the same bytes. \throw OutputError when zlib fails.
+std::string encode_png(const RgbImage& image);
+
+//! encode_png into `file`. \throw OutputError when it cannot be written.
 void write_png(const RgbImage& image, const std::filesystem::path& file);
 
 }  // namespace psm

@@ -61,8 +61,4 @@ RgbImage render_preview(const Volume& volume, const SeedSet& seeds, const Vec3& 
                         const PreviewOptions& options, const std::vector<MaskOverlay>& overlays,
                         const std::vector<MeshOverlay>& meshes);
 
-//! The image as a PNG file's bytes (8-bit RGB, zlib level 9, each row filtered with the PNG filter of least absolute
-//! sum): the same image always gives the same bytes. \throw OutputError when zlib fails.
-std::string encode_png(const RgbImage& image);
-
 }  // namespace psm

@@ -3,6 +3,7 @@
 #include "export/surface_io.h"
 
 #include "export/atomic_file.h"
+#include "export/binary_append.h"
 
 #include <algorithm>
 #include <bit>
@@ -21,8 +22,6 @@
 namespace psm {
 namespace {
 
-static_assert(std::endian::native == std::endian::little,
-              "psmesh writes little-endian STL/PLY from a little-endian host");
 
 void validate(const SurfaceMesh& m, const char* fn) {
   const auto nv = static_cast<std::int64_t>(m.vertices_lps_mm.size());
@@ -38,14 +37,8 @@ void validate(const SurfaceMesh& m, const char* fn) {
 }
 
 
-template <class T>
-void put(std::string& out, T v) {
-  char b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  out.append(b, sizeof(T));
-}
 
-std::string num(double v) {
+std::string text_9g(double v) {
   char b[32];
   std::snprintf(b, sizeof b, "%.9g", v);
   return b;
@@ -111,12 +104,12 @@ void write_obj(const SurfaceMesh& m, const std::filesystem::path& file, const Su
   o.reserve(o.size() + m.vertices_lps_mm.size() * (options.vertex_normals ? 80 : 40) + m.triangles.size() * 30);
   for (const Vec3& p : m.vertices_lps_mm) {
     const Vec3 q = lps_to_frame(p, fr);
-    o += "v " + num(q[0]) + " " + num(q[1]) + " " + num(q[2]) + "\n";
+    o += "v " + text_9g(q[0]) + " " + text_9g(q[1]) + " " + text_9g(q[2]) + "\n";
   }
   if (options.vertex_normals)
     for (const Vec3& n : vertex_normals_lps(m)) {
       const Vec3 q = lps_to_frame(n, fr);
-      o += "vn " + num(q[0]) + " " + num(q[1]) + " " + num(q[2]) + "\n";
+      o += "vn " + text_9g(q[0]) + " " + text_9g(q[1]) + " " + text_9g(q[2]) + "\n";
     }
   for (const auto& t : m.triangles) {
     o += "f";
@@ -139,15 +132,15 @@ void write_stl_binary(const SurfaceMesh& m, const std::filesystem::path& file, c
   header.resize(80, ' ');
   std::string o = header;
   o.reserve(84 + m.triangles.size() * 50);
-  put<std::uint32_t>(o, static_cast<std::uint32_t>(m.triangles.size()));
+  append_binary<std::uint32_t>(o, static_cast<std::uint32_t>(m.triangles.size()));
   for (const auto& t : m.triangles) {
     const Vec3 n = lps_to_frame(unit(face_cross(m, t)), fr);
-    for (int a = 0; a < 3; ++a) put<float>(o, static_cast<float>(n[a]));
+    for (int a = 0; a < 3; ++a) append_binary<float>(o, static_cast<float>(n[a]));
     for (std::int32_t v : t) {
       const Vec3 q = lps_to_frame(m.vertices_lps_mm[v], fr);
-      for (int a = 0; a < 3; ++a) put<float>(o, static_cast<float>(q[a]));
+      for (int a = 0; a < 3; ++a) append_binary<float>(o, static_cast<float>(q[a]));
     }
-    put<std::uint16_t>(o, 0);
+    append_binary<std::uint16_t>(o, 0);
   }
   write_file_atomically(o, file);
 }
@@ -164,15 +157,15 @@ void write_surface_ply(const SurfaceMesh& m, const std::filesystem::path& file, 
   const std::vector<Vec3> normals = options.vertex_normals ? vertex_normals_lps(m) : std::vector<Vec3>{};
   for (std::size_t i = 0; i < m.vertices_lps_mm.size(); ++i) {
     const Vec3 q = lps_to_frame(m.vertices_lps_mm[i], fr);
-    for (int a = 0; a < 3; ++a) put<float>(o, static_cast<float>(q[a]));
+    for (int a = 0; a < 3; ++a) append_binary<float>(o, static_cast<float>(q[a]));
     if (options.vertex_normals) {
       const Vec3 n = lps_to_frame(normals[i], fr);
-      for (int a = 0; a < 3; ++a) put<float>(o, static_cast<float>(n[a]));
+      for (int a = 0; a < 3; ++a) append_binary<float>(o, static_cast<float>(n[a]));
     }
   }
   for (const auto& t : m.triangles) {
-    put<std::uint8_t>(o, 3);
-    for (std::int32_t v : t) put<std::int32_t>(o, v);
+    append_binary<std::uint8_t>(o, 3);
+    for (std::int32_t v : t) append_binary<std::int32_t>(o, v);
   }
   write_file_atomically(o, file);
 }

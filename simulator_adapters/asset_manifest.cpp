@@ -26,7 +26,7 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::ordered_json;  // keys in the documented order
 
-constexpr const char* kFn = "write_asset_manifest";
+constexpr const char* kManifestFn = "write_asset_manifest";
 
 const std::set<std::string>& known_roles() {
   static const std::set<std::string> roles = {
@@ -41,7 +41,7 @@ std::string lower(std::string s) {
   return s;
 }
 
-[[noreturn]] void bad(const std::string& what) { throw InvalidInput(std::string(kFn) + ": " + what); }
+[[noreturn]] void bad(const std::string& what) { throw InvalidInput(std::string(kManifestFn) + ": " + what); }
 
 double finite(double v, const std::string& what) {
   if (!std::isfinite(v)) bad(what + " is not finite (" + std::to_string(v) + ")");
@@ -130,7 +130,7 @@ json colour_json(const std::array<float, 4>& c, const std::string& organ) {
 
 json organ_json(const OrganManifest& o) {
   if (o.name.empty()) bad("an organ has no name");
-  validate_material(o.material, std::string(kFn) + " (organ '" + o.name + "')");
+  validate_material(o.material, std::string(kManifestFn) + " (organ '" + o.name + "')");
   const SurfaceStats& s = o.surface;
   if (s.vertices < 0 || s.triangles < 0 || !(s.area_mm2 >= 0) || !std::isfinite(s.volume_ml))
     bad("organ '" + o.name + "' has negative or non-finite surface statistics");

@@ -269,6 +269,11 @@ int max_hops_to_constraint(const Adjacency& sym, const Eigen::VectorXd& weight, 
   return farthest;
 }
 
+}  // namespace
+
+// Named, not anonymous: LaplacianSolver::Impl (external linkage) holds one.
+namespace laplacian_detail {
+
 //! Coarse space of the deflated CG (Saad, Yeung, Erhel & Guyomarc'h 2000): aggregate indicators smoothed by two
 //! neighbour-averaging steps, (I + L)^2 Z_0, of the aggregates without any constrained vertex. The smooth modes of a
 //! large unconstrained patch, whose eigenvalues fall like (patch diameter)^-4 and make plain Jacobi-CG crawl, are
@@ -342,6 +347,11 @@ struct Deflation {
     Y.noalias() += sign * (Z * c);
   }
 };
+
+}  // namespace laplacian_detail
+using laplacian_detail::Deflation;
+
+namespace {
 
 // ---------------------------------------------------------------------------------------------------------- CG
 

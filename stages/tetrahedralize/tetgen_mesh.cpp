@@ -461,9 +461,10 @@ std::string tetgen_switches(const TetrahedralizeOptions& o) {
   const double vol = tet_volume_bound_mm3(o);
   std::string s = "p";
   if (o.preserve_boundary) s += "Y";
-  s += "q" + fmt(o.max_radius_edge_ratio) + "/" + fmt(o.min_dihedral_deg);
-  if (vol > 0) s += "a" + fmt(vol);
-  s += "AO" + std::to_string(o.optimisation_level) + "z";
+  // Appended piece by piece: GCC 12 warns falsely (-Wrestrict) on "q" + std::string once inlined.
+  s.append("q").append(fmt(o.max_radius_edge_ratio)).append("/").append(fmt(o.min_dihedral_deg));
+  if (vol > 0) s.append("a").append(fmt(vol));
+  s.append("AO").append(std::to_string(o.optimisation_level)).append("z");
   if (o.verbose) s += "V";
   return s;
 }

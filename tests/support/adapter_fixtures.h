@@ -53,11 +53,7 @@ inline json run_python(const fs::path& dir, const std::string& name, const std::
   return json::parse(out);
 }
 
-inline std::string quote(const fs::path& p) {
-  std::string q(1, '\'');  // built by append: GCC 12 warns falsely (-Wrestrict) on "'" + std::string
-  q.append(p.string()).push_back('\'');
-  return q;
-}
+using test::shell_quote;
 
 //! Icosphere (CCW from outside) of `levels` subdivisions.
 inline SurfaceMesh icosphere(const Vec3& centre, double radius, int levels, const std::string& organ) {

@@ -8,7 +8,10 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
+#include <algorithm>
+#include <cstdint>
 #include <string>
+#include <unordered_set>
 #include <vector>
 
 #include "export/volume_mesh_io.h"
@@ -31,11 +34,26 @@ BulletRun run_bullet(const TetMesh& m, const fs::path& base, int steps, double d
   info.m_gravity = btVector3(0, 0, -9.81);
   info.air_density = 0;
   info.m_sparsesdf.Initialize();
+  // Bullet's own reader parses the nodes and tets. Its btetralinks option dedupes each tet edge with
+  // btSoftBody::checkLink, a linear scan of every link so far (quadratic: about a minute on the phantom liver), so the
+  // same links are appended here in the same order (each tet's edges 01 12 20 03 13 23, first occurrence only).
   btSoftBody* body = btSoftBodyHelpers::CreateFromTetGenData(info, ele.c_str(), face.c_str(), node.c_str(),
-                                                             /*bfacelinks=*/false, /*btetralinks=*/true,
+                                                             /*bfacelinks=*/false, /*btetralinks=*/false,
                                                              /*bfacesfromtetras=*/false);
   BulletRun r;
   REQUIRE(body != nullptr);
+  {
+    std::unordered_set<std::uint64_t> linked;
+    const btSoftBody::Node* first = body->m_nodes.size() ? &body->m_nodes[0] : nullptr;
+    constexpr int kEdge[6][2] = {{0, 1}, {1, 2}, {2, 0}, {0, 3}, {1, 3}, {2, 3}};
+    for (int t = 0; t < body->m_tetras.size(); ++t)
+      for (const auto& e : kEdge) {
+        const auto a = static_cast<std::uint64_t>(body->m_tetras[t].m_n[e[0]] - first);
+        const auto b = static_cast<std::uint64_t>(body->m_tetras[t].m_n[e[1]] - first);
+        if (linked.insert(std::min(a, b) << 32 | std::max(a, b)).second)
+          body->appendLink(static_cast<int>(a), static_cast<int>(b), nullptr, /*bcheckexist=*/false);
+      }
+  }
   r.nodes = body->m_nodes.size();
   r.tetras = body->m_tetras.size();
   r.links = body->m_links.size();

@@ -153,11 +153,7 @@ inline GltfProvenance provenance() {
           .psmesh_version = PSMESH_VERSION};
 }
 
-inline double signed_volume(const std::vector<Vec3>& X, const std::vector<std::array<std::int32_t, 3>>& T) {
-  double v = 0;
-  for (const auto& t : T) v += dot(X[t[0]], cross(X[t[1]], X[t[2]])) / 6.0;
-  return v;
-}
+using test::signed_volume;
 
 // ------------------------------------------------------------------------------------------------- external clients
 

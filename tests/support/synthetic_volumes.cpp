@@ -29,7 +29,7 @@ struct Scene {
   std::vector<Vec3> seeds;
 };
 
-Mat3 rotation(const Vec3& axis, double degrees) {
+Mat3 rotation_deg(const Vec3& axis, double degrees) {
   const Vec3 u = (1.0 / norm(axis)) * axis;
   const double a = degrees * kPi / 180.0, c = std::cos(a), s = std::sin(a), t = 1 - c;
   return {{{c + u[0] * u[0] * t, u[0] * u[1] * t - u[2] * s, u[0] * u[2] * t + u[1] * s},
@@ -99,7 +99,7 @@ Scene sphere_scene(double h) {
 
 Scene ellipsoid_scene(double h) {
   const Vec3 c{12.6, -40.2, 57.9};
-  const Mat3 R = product(rotation({0, 0, 1}, 30), product(rotation({0, 1, 0}, 20), rotation({1, 0, 0}, 10)));
+  const Mat3 R = product(rotation_deg({0, 0, 1}, 30), product(rotation_deg({0, 1, 0}, 20), rotation_deg({1, 0, 0}, 10)));
   const Mat3 Rt = transpose(R);
   const double* ax = sv::ellipsoid_axes_mm;
   const double min_axis = std::min({ax[0], ax[1], ax[2]});
@@ -110,7 +110,7 @@ Scene ellipsoid_scene(double h) {
   };
   Scene s;
   const double e = 2 * ax[0] + 16;  // a cube around the longest axis holds every rotation
-  s.grid = centred_grid(c, {e, e, e}, h, product(rotation({0, 0, 1}, 15), rotation({1, 0, 0}, -10)));
+  s.grid = centred_grid(c, {e, e, e}, h, product(rotation_deg({0, 0, 1}, 15), rotation_deg({1, 0, 0}, -10)));
   s.sample = [=](const Vec3& p) {
     const bool in = g(p) <= 1.0;
     return Sample{in ? sv::organ : sv::background, in};

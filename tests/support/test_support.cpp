@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -11,6 +12,50 @@
 #include <stdexcept>
 
 namespace psm::test {
+
+std::filesystem::path write_file(const std::filesystem::path& file, const std::string& bytes) {
+  std::filesystem::remove(file);
+  std::ofstream o(file, std::ios::binary | std::ios::trunc);
+  o.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!o.good()) throw std::runtime_error("cannot write " + file.string());
+  return file;
+}
+
+std::map<std::string, std::filesystem::file_time_type> file_times(const std::filesystem::path& dir) {
+  std::map<std::string, std::filesystem::file_time_type> t;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir))
+    if (e.is_regular_file()) t[std::filesystem::relative(e.path(), dir).generic_string()] = e.last_write_time();
+  return t;
+}
+
+std::string shell_quote(const std::filesystem::path& p) {
+  std::string q(1, '\'');  // built by append: GCC 12 warns falsely (-Wrestrict) on "'" + std::string
+  q.append(p.string()).push_back('\'');
+  return q;
+}
+
+double signed_volume(const std::vector<Vec3>& vertices, const std::vector<std::array<std::int32_t, 3>>& triangles) {
+  double v = 0;
+  for (const auto& t : triangles)
+    v += dot(vertices[static_cast<std::size_t>(t[0])],
+             cross(vertices[static_cast<std::size_t>(t[1])], vertices[static_cast<std::size_t>(t[2])])) /
+         6.0;
+  return v;
+}
+
+std::int64_t count_set(const Mask& mask) {
+  std::int64_t n = 0;
+  for (auto v : mask.voxels) n += v != 0;
+  return n;
+}
+
+Mat3 rotation(Vec3 axis, double angle_rad) {
+  const Vec3 u = (1.0 / norm(axis)) * axis;
+  const double c = std::cos(angle_rad), s = std::sin(angle_rad), t = 1.0 - c;
+  return {{{t * u[0] * u[0] + c, t * u[0] * u[1] - s * u[2], t * u[0] * u[2] + s * u[1]},
+           {t * u[0] * u[1] + s * u[2], t * u[1] * u[1] + c, t * u[1] * u[2] - s * u[0]},
+           {t * u[0] * u[2] - s * u[1], t * u[1] * u[2] + s * u[0], t * u[2] * u[2] + c}}};
+}
 
 std::filesystem::path fresh_dir(const std::string& name) {
   const std::filesystem::path dir = std::filesystem::path(PSMESH_TEST_TMP) / name;

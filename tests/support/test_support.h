@@ -1,9 +1,16 @@
 #pragma once
-// Shared helpers for the Catch2 suites: fresh temporary folders, running the psmesh CLI, real-data location.
+// Shared helpers for the Catch2 suites: fresh temporary folders, running the psmesh CLI, real-data location, and the
+// small geometry and file helpers several suites use (one definition each: the suites are compiled as unity batches).
+#include <array>
+#include <cstdint>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "pipeline/geometry.h"
+#include "pipeline/volume.h"
 
 namespace psm::test {
 
@@ -32,5 +39,24 @@ std::pair<int, std::string> run_shell(const std::string& cmd);
 
 //! Whole file as bytes.
 std::string read_file(const std::filesystem::path& file);
+
+//! Writes `bytes` as a new file (binary; an existing one is removed first, not truncated in place: that makes ext4
+//! flush it, 100x slower here). Throws when it cannot be written; returns `file`.
+std::filesystem::path write_file(const std::filesystem::path& file, const std::string& bytes);
+
+//! Every regular file under `dir` (relative path, '/'-separated) with its modification time.
+std::map<std::string, std::filesystem::file_time_type> file_times(const std::filesystem::path& dir);
+
+//! `p` in single quotes for /bin/sh (the tests' own folders hold no single quote).
+std::string shell_quote(const std::filesystem::path& p);
+
+//! Volume (mm^3) enclosed by a closed triangle mesh: positive when its faces are CCW seen from outside.
+double signed_volume(const std::vector<Vec3>& vertices, const std::vector<std::array<std::int32_t, 3>>& triangles);
+
+//! Number of non-zero voxels.
+std::int64_t count_set(const Mask& mask);
+
+//! Rotation by `angle_rad` about `axis` (normalised here), right-handed (Rodrigues).
+Mat3 rotation(Vec3 axis, double angle_rad);
 
 }  // namespace psm::test

@@ -1,9 +1,11 @@
 // Asset manifest: validated against simulator_adapters/asset.schema.json by python3-jsonschema (Draft 2020-12), broken
 // manifests fail, every listed file exists with the listed size and SHA-256 (Python hashlib).
 #include "support/adapter_fixtures.h"
+#include "support/test_support.h"
 
 using namespace psm;
-using namespace psm::adapter_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::adapter_test {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -137,12 +139,12 @@ TEST_CASE("asset manifest validates against asset.schema.json; broken manifests 
   variant("colour_range", [](json& j) { j["organs"][1]["colour_rgba"][0] = 2.0; });
   variant("world_ras", [](json& j) { j["frames"]["world"]["name"] = "RAS"; });
   variant("no_exam_hash", [](json& j) { j["source_exam"].erase("sha256"); });
-  std::string args = quote(d / "asset.json");
+  std::string args = shell_quote(d / "asset.json");
   for (const auto& [name, j] : broken) {
     std::ofstream(d / ("broken_" + name + ".json")) << j.dump(2);
-    args += " " + quote(d / ("broken_" + name + ".json"));
+    args += " " + shell_quote(d / ("broken_" + name + ".json"));
   }
-  const json verdict = run_python(d, "validate.py", kValidateScript, quote(schema) + " " + args);
+  const json verdict = run_python(d, "validate.py", kValidateScript, shell_quote(schema) + " " + args);
   {
     INFO("asset.json: " << verdict[(d / "asset.json").string()].dump());
     CHECK(verdict[(d / "asset.json").string()].empty());
@@ -157,13 +159,13 @@ TEST_CASE("asset manifest validates against asset.schema.json; broken manifests 
   for (const auto& [name, j] : broken) fs::remove(d / ("broken_" + name + ".json"));
   fs::remove(d / "validate.py");
   const fs::path scripts = psm::test::fresh_dir("h3_asset_scripts");  // outside the asset folder
-  json files = run_python(scripts, "files.py", kFilesScript, quote(d) + " " + quote(d / "asset.json"));
+  json files = run_python(scripts, "files.py", kFilesScript, shell_quote(d) + " " + shell_quote(d / "asset.json"));
   CHECK(files["problems"].empty());
   CHECK(files["unlisted"].empty());
   CHECK(files["count"] == m.files.size());
   CHECK(check_asset_files(m, d).empty());
   std::ofstream(d / "liver.obj", std::ios::app) << "# edited\n";
-  files = run_python(scripts, "files.py", kFilesScript, quote(d) + " " + quote(d / "asset.json"));
+  files = run_python(scripts, "files.py", kFilesScript, shell_quote(d) + " " + shell_quote(d / "asset.json"));
   CHECK(files["problems"] == json::array({"liver.obj: size", "liver.obj: sha256"}));
   const auto problems = check_asset_files(m, d);
   REQUIRE(problems.size() == 1);
@@ -202,3 +204,5 @@ TEST_CASE("asset manifest validates against asset.schema.json; broken manifests 
   CHECK(j["source_exam"].contains("series_instance_uid"));
   CHECK_FALSE(j["source_exam"].contains("study_instance_uid"));
 }
+
+}  // namespace psm::adapter_test

@@ -2,9 +2,11 @@
 // SOFA components and data names below (taken from SOFA's documentation and example scenes), every filename resolves
 // next to the scene (and meshio reads the MSH files), links resolve, numbers parse and match the inputs.
 #include "support/adapter_fixtures.h"
+#include "support/test_support.h"
 
 using namespace psm;
-using namespace psm::adapter_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::adapter_test {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -145,7 +147,7 @@ TEST_CASE("SOFA scene: real XML, SOFA component and data names, files, links and
   opt.fixed_band_mm = 5.0;
   const SofaSceneResult res = write_sofa_scene(in, opt, d / "scene.scn");
   REQUIRE(res.bodies.size() == 2);
-  const json parsed = run_python(d, "scene.py", kSceneScript, quote(d / "scene.scn"));
+  const json parsed = run_python(d, "scene.py", kSceneScript, shell_quote(d / "scene.scn"));
   const json& root = parsed["root"];
 
   SceneCheck sc{d, {}, {}, {}};
@@ -233,7 +235,7 @@ TEST_CASE("SOFA scene: real XML, SOFA component and data names, files, links and
   uni.mass = SofaMass::Uniform;
   uni.fixed = SofaFixed::None;
   write_sofa_scene(in, uni, d / "uniform.scn");
-  const json p2 = run_python(d, "scene.py", kSceneScript, quote(d / "uniform.scn"));
+  const json p2 = run_python(d, "scene.py", kSceneScript, shell_quote(d / "uniform.scn"));
   SceneCheck sc2{d, {}, {}, {}};
   walk(p2["root"], 0, sc2);
   CHECK(sc2.components_used.count("FixedProjectiveConstraint") == 0);
@@ -280,3 +282,5 @@ TEST_CASE("SOFA scene: real XML, SOFA component and data names, files, links and
 
 // ---------------------------------------------------------------------------------------------------------------------
 // Asset manifest
+
+}  // namespace psm::adapter_test

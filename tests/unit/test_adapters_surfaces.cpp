@@ -2,9 +2,11 @@
 // (Debian python3-meshio) and numpy read OBJ / STL / PLY written in LPS and RAS (RAS = LPS with x, y negated; STL
 // facet normals unit, along the winding and outward; the header names the frame as 3D Slicer writes it).
 #include "support/adapter_fixtures.h"
+#include "support/test_support.h"
 
 using namespace psm;
-using namespace psm::adapter_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::adapter_test {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -85,7 +87,7 @@ TEST_CASE("OBJ, STL and PLY in LPS and RAS read back by meshio with the right co
     if (f.extension() == ".stl") write_stl_binary(m, f, o);
     if (f.extension() == ".ply") write_surface_ply(m, f, o);
     CHECK_FALSE(fs::exists(f.string() + ".tmp"));
-    read[c.file] = run_python(d, "surface.py", kSurfaceScript, quote(f));
+    read[c.file] = run_python(d, "surface.py", kSurfaceScript, shell_quote(f));
   }
   for (const Case& c : cases) {
     INFO(c.file);
@@ -140,3 +142,5 @@ TEST_CASE("OBJ, STL and PLY in LPS and RAS read back by meshio with the right co
 
 // ---------------------------------------------------------------------------------------------------------------------
 // SOFA
+
+}  // namespace psm::adapter_test

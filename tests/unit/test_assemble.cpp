@@ -26,6 +26,7 @@
 #include "stages/segment/quad_sphere.h"
 #include "support/cgal_oracle.h"
 #include "support/contact_fixtures.h"
+#include "support/test_support.h"
 
 using namespace psm;
 
@@ -98,14 +99,6 @@ bool vertex_fans_ok(const std::vector<Triangle>& tris, std::size_t nv) {
   return true;
 }
 
-double signed_volume(const std::vector<Vec3>& p, const std::vector<Triangle>& tris) {
-  double v = 0;
-  for (const Triangle& t : tris)
-    v += dot(p[static_cast<std::size_t>(t[0])],
-             cross(p[static_cast<std::size_t>(t[1])], p[static_cast<std::size_t>(t[2])])) /
-         6;
-  return v;
-}
 
 CMesh cgal_mesh(const std::vector<std::pair<const std::vector<Vec3>*, const std::vector<Triangle>*>>& parts) {
   CMesh m;
@@ -253,7 +246,7 @@ TEST_CASE("assemble: zipping concentric circles of 8 and 13 vertices gives a con
   CHECK(t.euler == 2);
   CHECK(t.components == 1);
   CHECK_FALSE(test::cgal_self_intersects(p, all));
-  CHECK(signed_volume(p, all) > 0);  // outward: the cone below holds the volume
+  CHECK(test::signed_volume(p, all) > 0);  // outward: the cone below holds the volume
 }
 
 TEST_CASE("assemble: zipping two facing open chains fills the strip between them, reversed edges once each",
@@ -341,9 +334,9 @@ TEST_CASE("assemble: every contact fixture gives one valid surface close to its 
       const AssembleResult r = assemble_organ(parts, name);
       const SurfaceMesh& s = r.surface;
       const Topology t = topology(s.triangles, s.vertices_lps_mm.size());
-      const double volume = signed_volume(s.vertices_lps_mm, s.triangles);
+      const double volume = test::signed_volume(s.vertices_lps_mm, s.triangles);
       double sum = 0;
-      for (const PartialMesh& m : parts) sum += signed_volume(m.vertices_lps_mm, m.triangles);
+      for (const PartialMesh& m : parts) sum += test::signed_volume(m.vertices_lps_mm, m.triangles);
       const double gap = gap_band_mm3(parts);
       const double reference = sum + gap;
       CHECK(r.contact_gap.volume_mm3 == Approx(gap).epsilon(1e-9));  // the stage's own measure, for report.json

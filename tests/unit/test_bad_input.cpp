@@ -54,7 +54,6 @@ const Fixture& fixture() {
   return f;
 }
 
-void write_text(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
 
 //! Runs `psmesh run` with `args` into the good output folder and checks the failure contract.
 void expect_failure(std::vector<std::string> args, ExitCode code, const std::string& message_part) {
@@ -129,14 +128,14 @@ TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or
   const std::string header = mha_header("3", "4 3 2", "1 1 1");
   const std::string head = header.substr(0, header.find("ElementDataFile"));
   fs::create_directories(f.dir / "voxels.raw");  // a folder with a file's name
-  write_text(f.dir / "folder.mhd", head + "ElementDataFile = voxels.raw\n");
+  test::write_file(f.dir / "folder.mhd", head + "ElementDataFile = voxels.raw\n");
   expect_failure({(f.dir / "folder.mhd").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "voxels.raw named by " + (f.dir / "folder.mhd").string() + " is not a regular file");
-  write_text(f.dir / "nul.mha", head + std::string("ElementDataFile = \0\0LOCAL\n", 26) + std::string(48, '\0'));
+  test::write_file(f.dir / "nul.mha", head + std::string("ElementDataFile = \0\0LOCAL\n", 26) + std::string(48, '\0'));
   expect_failure({(f.dir / "nul.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "has a control character in its MetaImage header line 7");
   // without CompressedDataSize the rest of the file is the stream: 48 zero bytes are not one
-  write_text(f.dir / "no_size.mha", head + "CompressedData = True\nElementDataFile = LOCAL\n" + std::string(48, '\0'));
+  test::write_file(f.dir / "no_size.mha", head + "CompressedData = True\nElementDataFile = LOCAL\n" + std::string(48, '\0'));
   expect_failure({(f.dir / "no_size.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "the compressed voxels of " + (f.dir / "no_size.mha").string() +
                      " give 0 bytes, its header announces 48 (the stream stops: unknown compression method)");
@@ -147,7 +146,7 @@ TEST_CASE("bad input: unreadable exam file", "[bad-input]") {
   if (::geteuid() == 0) {
     // root reads any file whatever its mode; a folder that is not a DICOM series is the unreadable case here
     const auto p = f.dir / "empty.nii";
-    write_text(p, "");
+    test::write_file(p, "");
     expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable, "empty");
   } else {
     const auto p = f.dir / "locked.nii.gz";
@@ -159,17 +158,17 @@ TEST_CASE("bad input: unreadable exam file", "[bad-input]") {
 
 TEST_CASE("bad input: wrong format", "[bad-input]") {
   const auto& f = fixture();
-  write_text(f.dir / "notes.nii.gz", "this is not an image\n");
+  test::write_file(f.dir / "notes.nii.gz", "this is not an image\n");
   expect_failure({(f.dir / "notes.nii.gz").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "not a readable NIfTI, NRRD or MetaImage file");
-  write_text(f.dir / "photo.jpg", "\xff\xd8\xff\xe0 not really");
+  test::write_file(f.dir / "photo.jpg", "\xff\xd8\xff\xe0 not really");
   expect_failure({(f.dir / "photo.jpg").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "not a readable");
 }
 
 TEST_CASE("bad input: 2-D image", "[bad-input]") {
   const auto& f = fixture();
-  write_text(f.dir / "slice.mha", mha_header("2", "4 4", "1 1") + std::string(32, '\0'));
+  test::write_file(f.dir / "slice.mha", mha_header("2", "4 4", "1 1") + std::string(32, '\0'));
   expect_failure({(f.dir / "slice.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam,
                  "2-D image, psmesh needs a 3-D volume");
 }
@@ -179,14 +178,14 @@ TEST_CASE("bad input: zero, negative and NaN spacing", "[bad-input]") {
   for (const std::string bad : {"0", "-1"}) {
     INFO("spacing " << bad);
     const auto p = f.dir / ("spacing_" + bad + ".mha");
-    write_text(p, mha_header("3", "4 4 4", "1 " + bad + " 1") + std::string(128, '\0'));
+    test::write_file(p, mha_header("3", "4 4 4", "1 " + bad + " 1") + std::string(128, '\0'));
     expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam, "spacing");
   }
   // NRRD can say "nan" for an unknown spacing; MetaImage cannot even parse it
   for (const std::string bad : {"nan", "0", "-2"}) {
     INFO("nrrd spacing " << bad);
     const auto p = f.dir / ("spacing_" + bad + ".nrrd");
-    write_text(p, "NRRD0004\ntype: short\ndimension: 3\nsizes: 4 4 4\nspacings: 1 " + bad +
+    test::write_file(p, "NRRD0004\ntype: short\ndimension: 3\nsizes: 4 4 4\nspacings: 1 " + bad +
                       " 1\nendian: little\nencoding: raw\n\n" + std::string(128, '\0'));
     expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam, "spacing");
   }
@@ -228,7 +227,7 @@ TEST_CASE("bad input: NaN seed and malformed seed argument", "[bad-input]") {
 
 TEST_CASE("bad input: unknown config key", "[bad-input]") {
   const auto& f = fixture();
-  write_text(f.dir / "typo.json", R"({"preprocess": {"smooth": {"iteratons": 2}}})");
+  test::write_file(f.dir / "typo.json", R"({"preprocess": {"smooth": {"iteratons": 2}}})");
   expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--config", (f.dir / "typo.json").string()},
                  ExitCode::Config, "unknown parameter 'preprocess.smooth.iteratons'");
   expect_failure({f.exam.string(), "--seeds", f.seeds.string(), "--set", "ingest.bogus=1"}, ExitCode::Config,
@@ -298,7 +297,7 @@ TEST_CASE("bad input: a complete exam over the memory budget is refused from its
   // and the run an estimated 6 GiB or more. With a 2000 MiB budget the header alone refuses it.
   const auto& f = fixture();
   const fs::path big = f.dir / "big.nii";
-  write_text(big, nifti_header(1024, 1024, 512));
+  test::write_file(big, nifti_header(1024, 1024, 512));
   fs::resize_file(big, 352 + 1024ULL * 1024ULL * 512ULL * 2ULL);  // sparse: no disk used
   expect_failure({big.string(), "--seeds", f.seeds.string(), "--max-memory", "2000"}, ExitCode::ResourceLimit,
                  "would need an estimated");

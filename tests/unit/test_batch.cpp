@@ -34,14 +34,10 @@ std::vector<std::string> lines_of(const std::string& text) {
   return out;
 }
 
-fs::path write_text(const fs::path& file, const std::string& text) {
-  std::ofstream(file) << text;
-  return file;
-}
 
 //! A stand-in for the psmesh executable: a /bin/sh script.
 fs::path fake_psmesh(const fs::path& dir, const std::string& body) {
-  const auto file = write_text(dir / "fake_psmesh.sh", "#!/bin/sh\n" + body + "\n");
+  const auto file = test::write_file(dir / "fake_psmesh.sh", "#!/bin/sh\n" + body + "\n");
   fs::permissions(file, fs::perms::owner_all);
   return file;
 }
@@ -54,7 +50,7 @@ fs::path three_exam_manifest(const fs::path& dir) {
     doc["exams"].push_back({{"name", "case0" + std::to_string(i)},
                             {"exam", "exam" + std::to_string(i) + ".nii.gz"},
                             {"seeds", {"seeds.mrk.json"}}});
-  return write_text(dir / "manifest.json", doc.dump(2));
+  return test::write_file(dir / "manifest.json", doc.dump(2));
 }
 
 BatchOptions quiet_options(const fs::path& manifest, const fs::path& exe, const std::atomic<bool>* cancel) {
@@ -84,10 +80,10 @@ const fs::path& phantom_exams() {
     std::mt19937 random(42);
     std::string bytes(4096, '\0');
     for (auto& b : bytes) b = static_cast<char>(random() & 0xff);
-    write_text(d / "p2" / "corrupt.nii.gz", bytes);
+    test::write_file(d / "p2" / "corrupt.nii.gz", bytes);
     // the fast test configuration (tests/fixtures/fast_config.json) as the
     // manifest's default config file
-    write_text(d / "fast.json", R"({"segment": {"sphere": {"side": 12}, "iteration": {"max_iterations": 30}}})");
+    test::write_file(d / "fast.json", R"({"segment": {"sphere": {"side": 12}, "iteration": {"max_iterations": 30}}})");
     return d;
   }();
   return dir;
@@ -101,7 +97,7 @@ fs::path phantom_manifest(const std::string& output_root) {
                      {{{"name", "case01"}, {"exam", "p1/phantom.nii.gz"}, {"seeds", {"p1/liver_seeds.mrk.json"}}},
                       {{"name", "case02"}, {"exam", "p2/corrupt.nii.gz"}, {"seeds", {"p2/liver_seeds.mrk.json"}}},
                       {{"name", "case03"}, {"exam", "p3/phantom.nii.gz"}, {"seeds", {"p3/liver_seeds.mrk.json"}}}}}};
-  return write_text(phantom_exams() / ("manifest_" + output_root + ".json"), doc.dump(2));
+  return test::write_file(phantom_exams() / ("manifest_" + output_root + ".json"), doc.dump(2));
 }
 
 void check_phantom_batch(const BatchResult& r, const fs::path& root) {
@@ -321,7 +317,7 @@ TEST_CASE("run_batch: every exam runs, --force is passed on, an untouched report
   auto o = quiet_options(three_exam_manifest(dir), exe, &cancel);
   const auto m = read_batch_manifest(o.manifest);
   fs::create_directories(m.exams[0].output);
-  write_text(m.exams[0].output / "report.json",
+  test::write_file(m.exams[0].output / "report.json",
              json{{"status", "ok"}, {"wall_s", 3.5}, {"stages", json::array()}}.dump());
   const BatchResult r = run_batch(o);
   CHECK(r.exams[0].status == "ok");

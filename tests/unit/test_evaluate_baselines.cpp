@@ -10,6 +10,7 @@
 #include "stages/evaluate/baselines.h"
 #include "stages/evaluate/metrics.h"
 #include "support/synthetic_volumes.h"
+#include "support/test_support.h"
 
 namespace {
 
@@ -35,11 +36,6 @@ BaselineInput input_for(const test::SyntheticVolume& s) {
   return in;
 }
 
-std::int64_t count(const Mask& m) {
-  std::int64_t n = 0;
-  for (auto v : m.voxels) n += v != 0;
-  return n;
-}
 
 //! touching_balls: the first seed is the first ball's centre c1; the second ball's centre is c1 + (d, 0, 0).
 struct TouchingGeometry {
@@ -205,7 +201,7 @@ TEST_CASE("work_mask_to_exam_grid is exact on a box from an isotropic to an anis
       }
   CHECK(mismatches == 0);
   CHECK(expected_count == 30 * 23 * 10);  // 15 mm / 0.5, 23 mm / 1, 30 mm / 3
-  CHECK(count(out) == expected_count);
+  CHECK(test::count_set(out) == expected_count);
 
   SECTION("the identity grid copies the mask, a label included") {
     Mask labelled = m;

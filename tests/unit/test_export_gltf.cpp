@@ -9,9 +9,11 @@
 
 #include "support/gltf_test_fixtures.h"
 #include "pipeline/errors.h"
+#include "support/test_support.h"
 
 using namespace psm;
-using namespace psm::gltf_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::gltf_test {
 
 // ================================================================================================================ (1)
 
@@ -413,3 +415,5 @@ TEST_CASE("glTF Draco: vertices that collapse on the grid are refused, unused ve
     CHECK(rep["issues"]["numErrors"] == 0);
   }
 }
+
+}  // namespace psm::gltf_test

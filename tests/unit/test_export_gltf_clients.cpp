@@ -11,7 +11,8 @@
 #include "pipeline/errors.h"
 
 using namespace psm;
-using namespace psm::gltf_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::gltf_test {
 
 // ================================================================================================================ (2)
 
@@ -160,3 +161,5 @@ TEST_CASE("glTF: three.js renders the Draco .glb in headless Chromium where the 
   CHECK(std::abs(results[true]["nonbackground_pixels"].get<int>() - results[false]["nonbackground_pixels"].get<int>()) <
         0.01 * results[false]["nonbackground_pixels"].get<int>());
 }
+
+}  // namespace psm::gltf_test

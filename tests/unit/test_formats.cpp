@@ -134,9 +134,6 @@ TEST_CASE("MetaImage with one data file per slice (ElementDataFile pattern) is r
 
 namespace {
 
-void write_bytes(const std::filesystem::path& p, const std::string& bytes) {
-  std::ofstream(p, std::ios::binary) << bytes;
-}
 
 //! n 16-bit values v0, v0+1, ... in the given byte order.
 std::string shorts(int n, int v0, bool big_endian) {
@@ -166,8 +163,8 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
   const auto dir = test::fresh_dir("formats_metaimage");
   const std::string grid = "NDims = 3\nDimSize = 3 2 2\n";
   SECTION("big-endian unsigned shorts after 5 skipped bytes, ElementSize for the spacing, Position for the offset") {
-    write_bytes(dir / "be.raw", "JUNK!" + shorts(12, 1000, true));
-    write_bytes(dir / "be.mhd", "ObjectType = Image\n" + grid +
+    test::write_file(dir / "be.raw", "JUNK!" + shorts(12, 1000, true));
+    test::write_file(dir / "be.mhd", "ObjectType = Image\n" + grid +
                                     "ElementType = MET_USHORT\nElementSize = 0.5 0.25 3\nPosition = 1 -2 3.5\n"
                                     "BinaryDataByteOrderMSB = True\nHeaderSize = 5\nElementDataFile = be.raw\n");
     const Exam e = read_exam(dir / "be.mhd", IngestOptions{});
@@ -178,14 +175,14 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
     CHECK(e.info.format == "metaimage");
   }
   SECTION("HeaderSize = -1 takes the data from the file's end; 'Local' in any case; a 4-D header with one volume") {
-    write_bytes(dir / "tail.raw", std::string(7, 'x') + shorts(12, -5, false));
-    write_bytes(dir / "tail.mhd", grid + "ElementType = MET_SHORT\nHeaderSize = -1\nElementDataFile = tail.raw\n");
+    test::write_file(dir / "tail.raw", std::string(7, 'x') + shorts(12, -5, false));
+    test::write_file(dir / "tail.mhd", grid + "ElementType = MET_SHORT\nHeaderSize = -1\nElementDataFile = tail.raw\n");
     const Exam e = read_exam(dir / "tail.mhd", IngestOptions{});
     for (int v = 0; v < 12; ++v) CHECK(e.image.voxels[v] == -5.0f + v);
-    write_bytes(dir / "local.mha", grid + "ElementType = MET_SHORT\nElementDataFile = Local\n" + shorts(12, 7, false));
+    test::write_file(dir / "local.mha", grid + "ElementType = MET_SHORT\nElementDataFile = Local\n" + shorts(12, 7, false));
     CHECK(read_exam(dir / "local.mha", IngestOptions{}).image.voxels[11] == 18.0f);
     // 4-D, the fourth axis of size 1; the direction of axis a is row a of the 4x4 TransformMatrix
-    write_bytes(dir / "four.mha", "NDims = 4\nDimSize = 3 2 2 1\nElementType = MET_SHORT\n"
+    test::write_file(dir / "four.mha", "NDims = 4\nDimSize = 3 2 2 1\nElementType = MET_SHORT\n"
                                   "TransformMatrix = 0 1 0 0  -1 0 0 0  0 0 1 0  0 0 0 1\nElementSpacing = 1 2 3 9\n"
                                   "ElementDataFile = LOCAL\n" + shorts(12, 0, false));
     const Exam f = read_exam(dir / "four.mha", IngestOptions{});
@@ -195,13 +192,13 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
     CHECK(norm(f.image.grid.index_to_lps({1, 1, 0}) - Vec3{-2, 1, 0}) < 1e-12);
   }
   SECTION("LIST: one file per slice, in the order listed") {
-    write_bytes(dir / "b.raw", shorts(6, 600, false));
-    write_bytes(dir / "a.raw", shorts(6, 100, false));
-    write_bytes(dir / "list.mhd", grid + "ElementType = MET_SHORT\nElementDataFile = LIST 2D\nb.raw\n\na.raw\n");
+    test::write_file(dir / "b.raw", shorts(6, 600, false));
+    test::write_file(dir / "a.raw", shorts(6, 100, false));
+    test::write_file(dir / "list.mhd", grid + "ElementType = MET_SHORT\nElementDataFile = LIST 2D\nb.raw\n\na.raw\n");
     const Exam e = read_exam(dir / "list.mhd", IngestOptions{});
     CHECK(e.image.at(0, 0, 0) == 600.0f);
     CHECK(e.image.at(2, 1, 1) == 105.0f);
-    write_bytes(dir / "short_list.mhd", grid + "ElementType = MET_SHORT\nElementDataFile = LIST\nb.raw\n");
+    test::write_file(dir / "short_list.mhd", grid + "ElementType = MET_SHORT\nElementDataFile = LIST\nb.raw\n");
     CHECK_THAT(refusal(dir / "short_list.mhd"), Catch::Contains("names 1 slice files for its 2 slices"));
   }
   SECTION("compressed without CompressedDataSize: the rest of the file is the stream") {
@@ -212,10 +209,10 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
     const auto at = bytes.find("CompressedDataSize");
     REQUIRE(at != std::string::npos);
     bytes.erase(at, bytes.find('\n', at) + 1 - at);
-    write_bytes(dir / "z_nosize.mha", bytes);
+    test::write_file(dir / "z_nosize.mha", bytes);
     CHECK(read_exam(dir / "z_nosize.mha", IngestOptions{}).image.voxels == v.voxels);
     bytes[bytes.size() - 10] ^= 0x5a;  // a corrupt stream (the adler32 or the data)
-    write_bytes(dir / "z_corrupt.mha", bytes);
+    test::write_file(dir / "z_corrupt.mha", bytes);
     CHECK_THAT(refusal(dir / "z_corrupt.mha"), Catch::Contains("truncated or corrupt"));
   }
   SECTION("malformed headers are refused with the line or field that is wrong") {
@@ -246,7 +243,7 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
     for (std::size_t n = 0; n < cases.size(); ++n) {
       INFO(cases[n].first.substr(0, cases[n].first.find("ElementDataFile")));
       const auto p = dir / ("bad" + std::to_string(n) + ".mha");
-      write_bytes(p, cases[n].first);
+      test::write_file(p, cases[n].first);
       CHECK_THAT(refusal(p), Catch::Contains(cases[n].second));
     }
   }
@@ -258,10 +255,10 @@ TEST_CASE("NRRD: a field line over 400 characters is refused before ITK's NrrdIO
   const auto dir = test::fresh_dir("formats_nrrd_lines");
   const std::string data(4 * 4 * 4 * 2, '\0');
   const std::string head = "NRRD0004\ntype: int16\ndimension: 3\nsizes: 4 4 4\nendian: little\n";
-  write_bytes(dir / "long_notes.nrrd", head + "# " + std::string(5000, 'c') + "\nnote:=" + std::string(5000, 'v') +
+  test::write_file(dir / "long_notes.nrrd", head + "# " + std::string(5000, 'c') + "\nnote:=" + std::string(5000, 'v') +
                                            "\nencoding: raw\n\n" + data);
   CHECK(read_exam(dir / "long_notes.nrrd", IngestOptions{}).image.grid.size == Index3{4, 4, 4});
-  write_bytes(dir / "long_field.nrrd", head + "encoding: " + std::string(1000, 't') + "\n\n" + data);
+  test::write_file(dir / "long_field.nrrd", head + "encoding: " + std::string(1000, 't') + "\n\n" + data);
   CHECK_THAT(refusal(dir / "long_field.nrrd"),
              Catch::Contains("has an NRRD header line 6 of 1010 characters (at most 400 outside comments and key:=value "
                              "lines): 'encoding: tttt"));

@@ -50,12 +50,6 @@ std::map<std::string, std::string> asset_hashes(const fs::path& dir) {
   return h;
 }
 
-std::map<std::string, fs::file_time_type> file_times(const fs::path& dir) {
-  std::map<std::string, fs::file_time_type> t;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file()) t[fs::relative(e.path(), dir).generic_string()] = e.last_write_time();
-  return t;
-}
 
 std::map<std::string, bool> restored_stages(const fs::path& dir) {
   const auto report = nlohmann::json::parse(test::read_file(dir / "report.json"));
@@ -96,12 +90,12 @@ TEST_CASE("psmesh run: incremental runs restore unchanged stages and detect dama
 
   // Unchanged inputs: nothing runs, nothing is written.
   {
-    const auto times = file_times(out);
+    const auto times = test::file_times(out);
     const auto r = run(s, out);
     CHECK(r.exit_code == 0);
     CHECK(r.err.find("is up to date") != std::string::npos);
     CHECK(r.err.find("[1/6]") == std::string::npos);
-    CHECK(file_times(out) == times);
+    CHECK(test::file_times(out) == times);
   }
 
   // An export parameter changed: segment, assemble and tetrahedralize come from the last run, export runs.

@@ -19,13 +19,6 @@ namespace {
 
 std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
-//! Every file under `dir` with its modification time (a rebuilt asset replaces its files).
-std::map<std::string, fs::file_time_type> file_times(const fs::path& dir) {
-  std::map<std::string, fs::file_time_type> t;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file()) t[fs::relative(e.path(), dir).string()] = e.last_write_time();
-  return t;
-}
 
 std::pair<int, std::string> build(const fs::path& build_dir) {
   return test::run_shell("cmake --build " + q(build_dir) + " 2>&1");
@@ -97,7 +90,7 @@ TEST_CASE("installed package: find_package(psmesh), the C++ API and psmesh_add_a
   }
 
   // Second build: nothing to do.
-  const auto times_a = file_times(bdir / "assets" / "a"), times_b = file_times(bdir / "assets" / "b");
+  const auto times_a = test::file_times(bdir / "assets" / "a"), times_b = test::file_times(bdir / "assets" / "b");
   {
     const auto [rc, out] = build(bdir);
     INFO(out);
@@ -115,8 +108,8 @@ TEST_CASE("installed package: find_package(psmesh), the C++ API and psmesh_add_a
     CHECK(out.find("psmesh: asset asset_a") != std::string::npos);
     CHECK(out.find("psmesh: asset asset_b") == std::string::npos);
   }
-  CHECK(file_times(bdir / "assets" / "a") == times_a);
-  CHECK(file_times(bdir / "assets" / "b") == times_b);
+  CHECK(test::file_times(bdir / "assets" / "a") == times_a);
+  CHECK(test::file_times(bdir / "assets" / "b") == times_b);
 
   // Editing b's config (a tetrahedralize parameter) rebuilds asset b only, and psmesh re-runs only the stages from
   // tetrahedralize on: segment and assemble are restored from the last run.
@@ -132,7 +125,7 @@ TEST_CASE("installed package: find_package(psmesh), the C++ API and psmesh_add_a
     CHECK(out.find("psmesh: asset asset_b") != std::string::npos);
     CHECK(out.find("psmesh: asset asset_a") == std::string::npos);
   }
-  CHECK(file_times(bdir / "assets" / "a") == times_a);
+  CHECK(test::file_times(bdir / "assets" / "a") == times_a);
   const auto report = nlohmann::json::parse(test::read_file(bdir / "assets" / "b" / "report.json"));
   std::map<std::string, bool> restored;
   for (const auto& s : report.at("stages")) restored[s.at("name")] = s.at("restored").get<bool>();

@@ -30,7 +30,6 @@ PhantomOptions small_options() { return {.size = {64, 56, 24}, .spacing_mm = {2.
 
 double voxel_ml(const Grid& g) { return g.spacing_mm[0] * g.spacing_mm[1] * g.spacing_mm[2] / 1000.0; }
 
-std::int64_t count(const Mask& m) { return std::count_if(m.voxels.begin(), m.voxels.end(), [](auto v) { return v; }); }
 
 double mean_in(const Volume& v, const Mask& m) {
   double sum = 0;
@@ -99,8 +98,8 @@ TEST_CASE("phantom grid: anisotropic, axial, float-exact, body inside the field 
 
 TEST_CASE("phantom anatomy: organ volumes", "[phantom]") {
   const Phantom& p = clean_phantom();
-  const double liver_ml = static_cast<double>(count(p.liver)) * voxel_ml(p.liver.grid);
-  const double kidney_ml = static_cast<double>(count(p.kidney)) * voxel_ml(p.kidney.grid);
+  const double liver_ml = static_cast<double>(test::count_set(p.liver)) * voxel_ml(p.liver.grid);
+  const double kidney_ml = static_cast<double>(test::count_set(p.kidney)) * voxel_ml(p.kidney.grid);
   INFO("liver " << liver_ml << " mL, kidney " << kidney_ml << " mL");
   // Adult design (about 1.45 L) at scale 0.554 on the default field of view.
   CHECK(liver_ml == Approx(245).epsilon(0.10));
@@ -109,7 +108,7 @@ TEST_CASE("phantom anatomy: organ volumes", "[phantom]") {
   // A field of view that holds the adult: full-size anatomy.
   const Phantom big = make_phantom({.size = {128, 128, 50}, .spacing_mm = {2.8, 2.8, 6.0}, .noise_sigma_hu = 0});
   CHECK(big.anatomy_scale == 1.0);
-  const double big_ml = static_cast<double>(count(big.liver)) * voxel_ml(big.liver.grid);
+  const double big_ml = static_cast<double>(test::count_set(big.liver)) * voxel_ml(big.liver.grid);
   INFO("adult liver " << big_ml << " mL");
   CHECK(big_ml == Approx(1445).epsilon(0.10));
 }
@@ -343,7 +342,7 @@ TEST_CASE("write_phantom writes a case folder that reads back exactly", "[phanto
   CHECK(liver_entry.at("mask") == "liver.nii.gz");
   CHECK(liver_entry.at("seeds") == "liver_seeds.mrk.json");
   CHECK(liver_entry.at("volume_ml").get<double>() ==
-        Approx(static_cast<double>(count(p.liver)) * voxel_ml(g)).margin(0.1));
+        Approx(static_cast<double>(test::count_set(p.liver)) * voxel_ml(g)).margin(0.1));
   CHECK(liver_entry.at("seed_points").size() == 4);
   const auto& first = liver_entry.at("seed_points").at(0);
   CHECK(first.at("label") == "deepest");

@@ -8,26 +8,19 @@
 #include "pipeline/errors.h"
 #include "samples/phantom.h"
 #include "stages/preprocess/preprocess.h"
+#include "support/test_support.h"
 
 namespace {
 
 using namespace psm;
 
-//! Rotation by `angle` radians about the unit axis `u` (Rodrigues).
-Mat3 rotation(Vec3 u, double angle) {
-  u = (1.0 / norm(u)) * u;
-  const double c = std::cos(angle), s = std::sin(angle), t = 1.0 - c;
-  return {{{t * u[0] * u[0] + c, t * u[0] * u[1] - s * u[2], t * u[0] * u[2] + s * u[1]},
-           {t * u[0] * u[1] + s * u[2], t * u[1] * u[1] + c, t * u[1] * u[2] - s * u[0]},
-           {t * u[0] * u[2] - s * u[1], t * u[1] * u[2] + s * u[0], t * u[2] * u[2] + c}}};
-}
 
 Grid oblique_grid() {
   Grid g;
   g.size = {20, 30, 8};
   g.spacing_mm = {0.7, 0.9, 2.5};
   g.origin_mm = {-31.5, 12.25, 104.0};
-  g.direction = rotation({1.0, 2.0, 3.0}, 0.5);
+  g.direction = test::rotation({1.0, 2.0, 3.0}, 0.5);
   return g;
 }
 
@@ -120,7 +113,7 @@ TEST_CASE("trilinear resampling is exact on linear fields inside the hull of inp
   const Volume in = linear_volume(in_grid);
   // Two outputs: the isotropic grid, and a grid rotated against the input (exercises the full affine index map).
   Grid rotated = isotropic_grid(in_grid, 0.6);
-  rotated.direction = rotation({-1.0, 0.5, 2.0}, 1.1);
+  rotated.direction = test::rotation({-1.0, 0.5, 2.0}, 1.1);
   for (const Grid& out_grid : {isotropic_grid(in_grid, 0.6), rotated}) {
     const Volume out = resample_trilinear(in, out_grid);
     REQUIRE(out.voxels.size() == static_cast<std::size_t>(out_grid.voxel_count()));
@@ -143,7 +136,7 @@ TEST_CASE("trilinear resampling keeps a constant field constant everywhere", "[p
   const Grid in_grid = oblique_grid();
   const Volume in(in_grid, 42.5f);
   Grid out_grid = isotropic_grid(in_grid, 0.75);
-  out_grid.direction = rotation({0.0, 1.0, 1.0}, 0.7);  // partly outside the input: clamped to the edge
+  out_grid.direction = test::rotation({0.0, 1.0, 1.0}, 0.7);  // partly outside the input: clamped to the edge
   const Volume out = resample_trilinear(in, out_grid);
   CHECK(std::all_of(out.voxels.begin(), out.voxels.end(), [](float v) { return v == 42.5f; }));
 }
@@ -157,7 +150,7 @@ TEST_CASE("resampling onto the same grid is the identity", "[preprocess]") {
 TEST_CASE("resampling matches sample_trilinear and does not depend on the thread count", "[preprocess]") {
   const Volume in = random_volume(oblique_grid(), 2);
   Grid out_grid = isotropic_grid(in.grid, 0.45);
-  out_grid.direction = rotation({2.0, -1.0, 0.5}, 0.3);
+  out_grid.direction = test::rotation({2.0, -1.0, 0.5}, 0.3);
   const Volume one = resample_trilinear_with_threads(in, out_grid, 1);
   const Volume two = resample_trilinear_with_threads(in, out_grid, 2);
   const Volume five = resample_trilinear_with_threads(in, out_grid, 5);
@@ -197,7 +190,7 @@ TEST_CASE("seed_roi contains every seed with the margin and is clipped to the gr
   g.size = {100, 80, 40};
   g.spacing_mm = {0.8, 1.0, 2.0};
   g.origin_mm = {-40.0, 10.0, -30.0};
-  g.direction = rotation({0.2, 0.3, 1.0}, 0.4);
+  g.direction = test::rotation({0.2, 0.3, 1.0}, 0.4);
   const double margin = 7.0;
   const std::vector<Vec3> idx = {{30.3, 40.0, 20.5}, {55.9, 33.2, 18.0}, {42.0, 47.7, 24.2}};
   std::vector<Vec3> lps;

@@ -11,7 +11,6 @@ using namespace psm;
 
 namespace {
 
-void write_text(const std::filesystem::path& p, const std::string& s) { std::ofstream(p) << s; }
 
 std::string markups(const std::string& system, const std::string& name, const std::string& points) {
   return R"({"markups": [{"type": "Fiducial", "coordinateSystem": ")" + system + R"(", "coordinateUnits": "mm",
@@ -33,10 +32,10 @@ Exam small_exam(Modality modality, float fill) {
 
 TEST_CASE("Markups JSON: LPS kept, RAS converted, organ from the node name", "[seeds]") {
   const auto dir = test::fresh_dir("seeds-markups");
-  write_text(dir / "lps.mrk.json",
+  test::write_file(dir / "lps.mrk.json",
              markups("LPS", "liver_seeds", R"({"label": "deepest", "position": [-95.04, -167.32, 394.3]},
                                               {"label": "u", "position": [1, 2, 3], "positionStatus": "undefined"})"));
-  write_text(dir / "ras.mrk.json", markups("RAS", "spleen", R"({"label": "a", "position": [10, 20, 30]})"));
+  test::write_file(dir / "ras.mrk.json", markups("RAS", "spleen", R"({"label": "a", "position": [10, 20, 30]})"));
   const SeedSet lps = read_markups_json(dir / "lps.mrk.json");
   REQUIRE(lps.size() == 1);
   REQUIRE(lps[0].organ == "liver");
@@ -59,10 +58,10 @@ TEST_CASE("Markups JSON: LPS kept, RAS converted, organ from the node name", "[s
 
 TEST_CASE("Markups JSON errors", "[seeds]") {
   const auto dir = test::fresh_dir("seeds-markups-bad");
-  write_text(dir / "nan.mrk.json", markups("LPS", "liver", R"({"label": "x", "position": [1, null, 3]})"));
-  write_text(dir / "frame.mrk.json", markups("IJK", "liver", R"({"label": "x", "position": [1, 2, 3]})"));
-  write_text(dir / "empty.mrk.json", markups("LPS", "liver", ""));
-  write_text(dir / "junk.mrk.json", "{{{");
+  test::write_file(dir / "nan.mrk.json", markups("LPS", "liver", R"({"label": "x", "position": [1, null, 3]})"));
+  test::write_file(dir / "frame.mrk.json", markups("IJK", "liver", R"({"label": "x", "position": [1, 2, 3]})"));
+  test::write_file(dir / "empty.mrk.json", markups("LPS", "liver", ""));
+  test::write_file(dir / "junk.mrk.json", "{{{");
   REQUIRE_THROWS_AS(read_markups_json(dir / "nan.mrk.json"), InvalidSeeds);
   REQUIRE_THROWS_WITH(read_markups_json(dir / "frame.mrk.json"), Catch::Contains("unknown coordinate system 'IJK'"));
   REQUIRE_THROWS_WITH(read_markups_json(dir / "empty.mrk.json"), Catch::Contains("no defined control points"));
@@ -72,16 +71,16 @@ TEST_CASE("Markups JSON errors", "[seeds]") {
 
 TEST_CASE("CSV seeds and --seed strings", "[seeds]") {
   const auto dir = test::fresh_dir("seeds-csv");
-  write_text(dir / "s.csv", "# frame: RAS\norgan,label,x,y,z,frame\nliver,a,1,2,3,\nliver,b,1,2,3,LPS\nspleen,c,4,5,6,RAS\n");
+  test::write_file(dir / "s.csv", "# frame: RAS\norgan,label,x,y,z,frame\nliver,a,1,2,3,\nliver,b,1,2,3,LPS\nspleen,c,4,5,6,RAS\n");
   const SeedSet mixed = read_seed_csv(dir / "s.csv");  // an empty frame cell takes the default frame
   REQUIRE(mixed[0].points[0].lps_mm == Vec3{-1, -2, 3});
   REQUIRE(mixed[0].points[1].lps_mm == Vec3{1, 2, 3});
   REQUIRE(mixed[1].points[0].lps_mm == Vec3{-4, -5, 6});
-  write_text(dir / "t.csv", "# frame: RAS\norgan,label,x,y,z\nliver,a,1,2,3\nspleen,c,4,5,6\n");
+  test::write_file(dir / "t.csv", "# frame: RAS\norgan,label,x,y,z\nliver,a,1,2,3\nspleen,c,4,5,6\n");
   const SeedSet s = read_seed_csv(dir / "t.csv");
   REQUIRE(s.size() == 2);
   REQUIRE(s[0].points[0].lps_mm == Vec3{-1, -2, 3});
-  write_text(dir / "u.csv", "x,y,z\n1,2,nan\n");
+  test::write_file(dir / "u.csv", "x,y,z\n1,2,nan\n");
   REQUIRE_THROWS_WITH(read_seed_csv(dir / "u.csv", std::string("liver")), Catch::Contains("not finite"));
   REQUIRE_THROWS_WITH(read_seed_csv(dir / "u.csv"), Catch::Contains("no 'organ' column"));
 

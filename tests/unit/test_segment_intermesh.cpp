@@ -12,6 +12,7 @@
 #include "stages/segment/intermesh.h"
 #include "stages/segment/quad_sphere.h"
 #include "stages/segment/rasterize.h"
+#include "support/test_support.h"
 
 using namespace psm;
 
@@ -52,14 +53,6 @@ Grid centred_grid(const Index3& n, const Vec3& spacing, const Mat3& dir, const V
   return g;
 }
 
-//! Rotation about a unit axis by angle (radians).
-Mat3 rotation(const Vec3& axis, double angle) {
-  const double c = std::cos(angle), s = std::sin(angle), t = 1 - c;
-  const double x = axis[0], y = axis[1], z = axis[2];
-  return {{{t * x * x + c, t * x * y - s * z, t * x * z + s * y},
-           {t * x * y + s * z, t * y * y + c, t * y * z - s * x},
-           {t * x * z - s * y, t * y * z + s * x, t * z * z + c}}};
-}
 
 double voxel_volume(const Grid& g) { return g.spacing_mm[0] * g.spacing_mm[1] * g.spacing_mm[2]; }
 
@@ -155,7 +148,7 @@ TEST_CASE("rasterize: anisotropic and oblique grids keep the mesh volume", "[seg
   const Vec3 c{5.3, -2.1, 7.7};
   const SurfaceMesh m = sphere_mesh(s, c, 20.0);
   const double mesh_v = enclosed_volume_mm3(m);
-  const Mat3 oblique = rotation({0.48, 0.6, 0.64}, 0.7);  // unit axis
+  const Mat3 oblique = test::rotation({0.48, 0.6, 0.64}, 0.7);  // unit axis
   struct Case {
     const char* name;
     Grid grid;
@@ -201,7 +194,7 @@ TEST_CASE("rasterize: a box with corners on voxel centres gives the exact count 
 TEST_CASE("rasterize: two disjoint meshes, labels, fill rules and threads", "[segment]") {
   const QuadSphere s = make_quad_sphere(16);
   const SurfaceMesh a = sphere_mesh(s, {-12, 0, 0}, 9.0), b = sphere_mesh(s, {12, 1, 0}, 7.0);
-  const Grid g = centred_grid({60, 30, 30}, {0.8, 0.8, 0.8}, rotation({0, 0.6, 0.8}, 0.3), {0, 0, 0});
+  const Grid g = centred_grid({60, 30, 30}, {0.8, 0.8, 0.8}, test::rotation({0, 0.6, 0.8}, 0.3), {0, 0, 0});
   const Mask ma = rasterize_meshes({a}, g), mb = rasterize_meshes({b}, g);
   const Mask both = rasterize_meshes({a, b}, g, {.labels = {3, 7}, .threads = 1});
   CHECK(count_label(both, 3) == count_nonzero(ma));
@@ -226,7 +219,7 @@ TEST_CASE("rasterize: point_inside agrees with the raster at random voxel centre
   // Dent the sphere so the test is not a convex special case.
   for (auto& p : m.vertices_lps_mm)
     if (p[2] > 6.0) p[2] = 6.0 - 0.5 * (p[2] - 6.0);
-  const Grid g = centred_grid({30, 28, 14}, {0.9, 0.8, 1.7}, rotation({0.6, 0.0, 0.8}, -0.4), {1, 0, 2});
+  const Grid g = centred_grid({30, 28, 14}, {0.9, 0.8, 1.7}, test::rotation({0.6, 0.0, 0.8}, -0.4), {1, 0, 2});
   const Mask mask = rasterize_meshes({m}, g);
   std::mt19937 rng(7);
   int disagreements = 0, inside = 0;

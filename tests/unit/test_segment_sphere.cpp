@@ -13,6 +13,7 @@
 #include "pipeline/errors.h"
 #include "stages/segment/laplacian.h"
 #include "stages/segment/quad_sphere.h"
+#include "support/test_support.h"
 
 using namespace psm;
 
@@ -20,11 +21,6 @@ namespace {
 
 using Edge = std::pair<std::int32_t, std::int32_t>;
 
-double signed_volume(const std::vector<Vec3>& P, const std::vector<std::array<std::int32_t, 3>>& tris) {
-  double v = 0;
-  for (const auto& t : tris) v += dot(P[t[0]], cross(P[t[1]], P[t[2]])) / 6.0;
-  return v;
-}
 
 double max_dist(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
   double d = 0;
@@ -141,7 +137,7 @@ TEST_CASE("quad sphere: triangulation is a closed, outward, genus-0 2-manifold",
     REQUIRE(manifold);
     const auto E = static_cast<std::int64_t>(directed.size()) / 2;
     REQUIRE(V - E + F == 2);
-    const double vol = signed_volume(s.unit_positions, s.triangles);
+    const double vol = test::signed_volume(s.unit_positions, s.triangles);
     REQUIRE(vol > 0);
     REQUIRE(vol < 4.0 / 3.0 * std::numbers::pi);  // inscribed polyhedron
   }
@@ -149,7 +145,7 @@ TEST_CASE("quad sphere: triangulation is a closed, outward, genus-0 2-manifold",
   double previous = 0;
   for (int side : {8, 16, 32, 64}) {
     const QuadSphere s = make_quad_sphere(side);
-    const double vol = signed_volume(s.unit_positions, s.triangles);
+    const double vol = test::signed_volume(s.unit_positions, s.triangles);
     const double rel_deficit = 1.0 - vol / (4.0 / 3.0 * std::numbers::pi);
     CAPTURE(side, rel_deficit);
     REQUIRE(vol > previous);

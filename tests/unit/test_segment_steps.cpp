@@ -17,12 +17,12 @@ using namespace psm;
 
 namespace {
 
-const Vec3 kCentre{5, -3, 2};
+const Vec3 kStepCentre{5, -3, 2};
 
 //! Positions on a sphere of radius r0 and targets on the concentric sphere of radius r1 (a uniform inflation).
 MeshState inflation(const QuadSphere& s, double r0, double r1) {
-  std::vector<Vec3> P = place_sphere(s, kCentre, r0);
-  std::vector<Vec3> T = place_sphere(s, kCentre, r1);
+  std::vector<Vec3> P = place_sphere(s, kStepCentre, r0);
+  std::vector<Vec3> T = place_sphere(s, kStepCentre, r1);
   return make_mesh_state(P, std::vector<std::optional<Vec3>>(T.begin(), T.end()));
 }
 
@@ -74,7 +74,7 @@ MeshState random_fixture(const QuadSphere& s, unsigned seed, double shot) {
   std::uniform_real_distribution<double> u(-1.0, 1.0), u01(0.0, 1.0);
   const double R = 10.0;
   const double edge = R * 1.5707963 / s.side;
-  std::vector<Vec3> P = place_sphere(s, kCentre, R);
+  std::vector<Vec3> P = place_sphere(s, kStepCentre, R);
   std::vector<std::optional<Vec3>> T(P.size());
   for (std::size_t i = 0; i < P.size(); ++i) {
     const Vec3& n = s.unit_positions[i];
@@ -82,7 +82,7 @@ MeshState random_fixture(const QuadSphere& s, unsigned seed, double shot) {
     const double roll = u01(rng);
     if (roll < 0.2) continue;  // solitary
     if (roll < 0.2 + shot) {
-      T[i] = kCentre + (-R * (1.0 + u01(rng))) * n;  // through the centre, out the other side
+      T[i] = kStepCentre + (-R * (1.0 + u01(rng))) * n;  // through the centre, out the other side
       continue;
     }
     T[i] = P[i] + (3.0 * edge * (u01(rng) - 0.3)) * n +
@@ -148,7 +148,7 @@ TEST_CASE("averaging: solitary vertex gets the neighbours' mean; static vertices
   const QuadSphere s = make_quad_sphere(6);
   const std::int32_t c = face_vertex(s, 3, 2, 3);
   const auto nb = s.neighbours[c];
-  std::vector<Vec3> P = place_sphere(s, kCentre, 10.0);
+  std::vector<Vec3> P = place_sphere(s, kStepCentre, 10.0);
   std::vector<std::optional<Vec3>> T(P.size());
   T[nb[0]] = P[nb[0]] + Vec3{2, 0, 0};
   T[nb[1]] = P[nb[1]] + Vec3{0, 4, 0};
@@ -232,7 +232,7 @@ TEST_CASE("flips: uniform inflation has none; two swapped neighbours both flip",
     MeshState st2 = st;
     st2.targets[b].reset();
     st2.labels[b] = VertexLabel::Solitary;
-    st2.targets[a] = place_sphere(s, kCentre, 12.0)[a];
+    st2.targets[a] = place_sphere(s, kStepCentre, 12.0)[a];
     CHECK(flagged(detect_flips(s, st2, {})).empty());
     // A static end is tested but not flagged.
     MeshState st3 = st;
@@ -327,7 +327,7 @@ TEST_CASE("self-intersection: inflation is clean; a vertex pushed through the fa
 
   st = inflation(s, 10.0, 10.5);
   const std::int32_t v = face_vertex(s, 1, 5, 9);
-  st.targets[v] = kCentre + (-13.0) * s.unit_positions[v];  // through the centre, 3 mm out of the opposite side
+  st.targets[v] = kStepCentre + (-13.0) * s.unit_positions[v];  // through the centre, 3 mm out of the opposite side
   r = find_self_intersections(s, st, {});
   CHECK(std::binary_search(r.vertices.begin(), r.vertices.end(), v));
   // Its ball (radius 23 mm) holds the whole mesh and every pair (v, k) fails: cos = -2.5 (1 - cos theta) / |..| < 0.

@@ -21,13 +21,6 @@ namespace {
 
 fs::path source_dir() { return PSMESH_SOURCE_DIR; }
 
-//! `p` in single quotes for /bin/sh (the test's own folders hold no single quote).
-std::string quote(const fs::path& p) {
-  std::string q(1, '\'');
-  q += p.string();
-  q += '\'';
-  return q;
-}
 
 void require_snakemake() {
   const auto [code, out] = test::run_shell("snakemake --version 2>&1");
@@ -39,9 +32,9 @@ void require_snakemake() {
 //! set when missing: Snakemake's Slurm executor reads it (for sacct).
 std::pair<int, std::string> snakemake(const fs::path& dir, const std::string& extra, const std::string& manifest) {
   const auto src = source_dir();
-  const std::string cmd = "export USER=\"${USER:-$(id -un)}\" && cd " + quote(dir) + " && snakemake -s " +
-                          quote(src / "workflow" / "Snakefile") + " -d " + quote(dir) + " " + extra +
-                          " --config psmesh=" + quote(PSMESH_CLI_PATH) + " manifest=" + manifest + " 2>&1";
+  const std::string cmd = "export USER=\"${USER:-$(id -un)}\" && cd " + test::shell_quote(dir) + " && snakemake -s " +
+                          test::shell_quote(src / "workflow" / "Snakefile") + " -d " + test::shell_quote(dir) + " " + extra +
+                          " --config psmesh=" + test::shell_quote(PSMESH_CLI_PATH) + " manifest=" + manifest + " 2>&1";
   return test::run_shell(cmd);
 }
 
@@ -73,7 +66,7 @@ std::map<std::string, FileState> under(const std::map<std::string, FileState>& f
   return r;
 }
 
-fs::path make_phantom(const fs::path& dir, int seed) {
+fs::path write_seeded_phantom(const fs::path& dir, int seed) {
   const auto out = dir / ("ph" + std::to_string(seed));
   const auto r = test::run_cli({"phantom", "-o", out.string(), "--size", "96", "80", "32", "--spacing", "1.8", "1.8",
                                 "5", "--seed", std::to_string(seed), "--progress", "none"});
@@ -105,7 +98,7 @@ TEST_CASE("the Snakemake workflow runs a manifest of three exams, then nothing, 
           "[snakemake][e2e]") {
   require_snakemake();
   const auto dir = test::fresh_dir("snakemake-e2e");
-  for (int seed = 1; seed <= 3; ++seed) make_phantom(dir, seed);
+  for (int seed = 1; seed <= 3; ++seed) write_seeded_phantom(dir, seed);
   fs::copy_file(source_dir() / "tests" / "fixtures" / "fast_config.json", dir / "fast_config.json");
   // Three ways to give seeds and outputs: seed files, seed points (LPS), an organ override and an explicit output.
   write_json(dir / "manifest.json",
@@ -172,7 +165,7 @@ TEST_CASE("the Snakemake workflow runs a manifest of three exams, then nothing, 
   {  // the Slurm profile passes a dry run: three psmesh jobs with the profile's threads and resources
     const auto src = source_dir();
     const auto dry =
-        snakemake(dir, "-n -R psmesh --profile " + quote(src / "workflow" / "profiles" / "slurm"), "manifest.json");
+        snakemake(dir, "-n -R psmesh --profile " + test::shell_quote(src / "workflow" / "profiles" / "slurm"), "manifest.json");
     INFO(dry.second);
     REQUIRE(dry.first == 0);
     REQUIRE_THAT(dry.second, Catch::Contains("This was a dry-run"));
@@ -183,7 +176,7 @@ TEST_CASE("the Snakemake workflow runs a manifest of three exams, then nothing, 
   }
   {  // the local profile's dry run finds nothing to do
     const auto src = source_dir();
-    const auto dry = snakemake(dir, "-n --profile " + quote(src / "workflow" / "profiles" / "local"), "manifest.json");
+    const auto dry = snakemake(dir, "-n --profile " + test::shell_quote(src / "workflow" / "profiles" / "local"), "manifest.json");
     INFO(dry.second);
     REQUIRE(dry.first == 0);
     REQUIRE_THAT(dry.second, Catch::Contains("Nothing to be done"));
@@ -194,7 +187,7 @@ TEST_CASE("the Snakemake workflow leaves no output folder for a failed exam and 
           "[snakemake][e2e]") {
   require_snakemake();
   const auto dir = test::fresh_dir("snakemake-errors");
-  make_phantom(dir, 4);
+  write_seeded_phantom(dir, 4);
   // A seed in the air: psmesh's ingest rejects it within a second.
   write_json(dir / "fail.json",
              {{"psmesh_manifest_version", 1},
@@ -245,7 +238,7 @@ TEST_CASE("the Snakemake workflow runs two exams as Slurm jobs through the Slurm
                                             << "): apt-get install slurm-wlm and start slurmctld, slurmd and "
                                                "munged (see workflow/README.md), or set SLURM_CONF");
   const auto dir = test::fresh_dir("snakemake-slurm");
-  for (int seed = 1; seed <= 2; ++seed) make_phantom(dir, seed);
+  for (int seed = 1; seed <= 2; ++seed) write_seeded_phantom(dir, seed);
   fs::copy_file(source_dir() / "tests" / "fixtures" / "fast_config.json", dir / "fast_config.json");
   write_json(dir / "manifest.json",
              {{"psmesh_manifest_version", 1},
@@ -255,7 +248,7 @@ TEST_CASE("the Snakemake workflow runs two exams as Slurm jobs through the Slurm
                {{{"name", "case01"}, {"exam", "ph1/phantom.nii.gz"}, {"seeds", {"ph1/liver_seeds.mrk.json"}}},
                 {{"name", "case02"}, {"exam", "ph2/phantom.nii.gz"}, {"seeds", {"ph2/liver_seeds.mrk.json"}}}}}});
   // The profile's resources (8 GB, 4 threads) may exceed a test node: the command line replaces them.
-  const std::string extra = "--profile " + quote(source_dir() / "workflow" / "profiles" / "slurm") +
+  const std::string extra = "--profile " + test::shell_quote(source_dir() / "workflow" / "profiles" / "slurm") +
                             " --latency-wait 5 --default-resources runtime=10 mem_mb=1000 --set-threads psmesh=1";
   const auto run = snakemake(dir, extra, "manifest.json");
   INFO(run.second);
@@ -269,7 +262,7 @@ TEST_CASE("the Snakemake workflow runs two exams as Slurm jobs through the Slurm
     slurm_logs += e.is_regular_file();
   REQUIRE(slurm_logs == 2);
   const auto again =
-      snakemake(dir, "--profile " + quote(source_dir() / "workflow" / "profiles" / "slurm"), "manifest.json");
+      snakemake(dir, "--profile " + test::shell_quote(source_dir() / "workflow" / "profiles" / "slurm"), "manifest.json");
   INFO(again.second);
   REQUIRE(again.first == 0);
   REQUIRE_THAT(again.second, Catch::Contains("Nothing to be done"));

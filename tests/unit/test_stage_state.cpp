@@ -169,7 +169,7 @@ bool same_all_fields(const PipelineData& a, const PipelineData& b) {
 // ------------------------------------------------------------------------------------------------- fixtures
 
 //! The real stages ingest .. tetrahedralize on a small phantom with the fast test configuration, run once.
-const PipelineData& phantom_run() {
+const PipelineData& phantom_pipeline_data() {
   static PipelineData data = [] {
     const fs::path dir = test::fresh_dir("stage_state_phantom");
     const Phantom ph = make_phantom({.size = {96, 80, 32}, .spacing_mm = {1.8, 1.8, 5}});
@@ -298,12 +298,6 @@ PipelineData sentinel() {
 }
 
 std::string read_bytes(const fs::path& f) { return test::read_file(f); }
-void write_bytes(const fs::path& f, const std::string& bytes) {
-  fs::remove(f);  // a new file: truncating one in place makes ext4 flush it (auto_da_alloc), 100x slower here
-  std::ofstream o(f, std::ios::binary | std::ios::trunc);
-  o.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  REQUIRE(o.good());
-}
 
 std::uint32_t header_bytes(const std::string& file) {
   std::uint32_t h = 0;
@@ -321,7 +315,7 @@ void reseal_header(std::string& file) {
 }  // namespace
 
 TEST_CASE("stage state: exact round trip of every stage of a real phantom run", "[stage_state]") {
-  const PipelineData& run = phantom_run();
+  const PipelineData& run = phantom_pipeline_data();
   // The run filled every stage's fields.
   REQUIRE(run.exam);
   REQUIRE(run.seeds.size() == 2);
@@ -407,7 +401,7 @@ TEST_CASE("stage state: missing file, other key, other stage, other format versi
   const std::uint32_t version = kStageStateFormatVersion + 1;
   std::memcpy(bytes.data() + 8, &version, 4);
   reseal_header(bytes);
-  write_bytes(dir / "v2", bytes);
+  test::write_file(dir / "v2", bytes);
   r = read_stage_state(data, "segment", dir / "v2", "abc123");
   CHECK(!r.loaded);
   CHECK(r.why.rfind("format version " + std::to_string(version), 0) == 0);
@@ -436,7 +430,7 @@ TEST_CASE("stage state: truncated and bit-flipped files are refused as corrupt",
     std::vector<std::size_t> lengths = {0, 1, 8, 15, 16, 17, h - 4, h - 1, h, h + 1, h + 2, n / 2, n - 4, n - 1};
     for (std::size_t len : lengths) {
       INFO("truncated to " << len << " of " << n << " bytes");
-      write_bytes(dir / "bad", good.substr(0, len));
+      test::write_file(dir / "bad", good.substr(0, len));
       PipelineData data = sentinel();
       const StageStateLoad r = read_stage_state(data, stage, dir / "bad", "k");
       CHECK(!r.loaded);
@@ -444,7 +438,7 @@ TEST_CASE("stage state: truncated and bit-flipped files are refused as corrupt",
       CHECK(same_all_fields(data, before));
     }
     // Longer than written: trailing garbage.
-    write_bytes(dir / "bad", good + "x");
+    test::write_file(dir / "bad", good + "x");
     PipelineData data = sentinel();
     CHECK(read_stage_state(data, stage, dir / "bad", "k").why.rfind("corrupt", 0) == 0);
 
@@ -457,7 +451,7 @@ TEST_CASE("stage state: truncated and bit-flipped files are refused as corrupt",
         INFO("byte " << at << " of " << n << " xor " << int(mask));
         std::string bad = good;
         bad[at] = static_cast<char>(bad[at] ^ mask);
-        write_bytes(dir / "bad", bad);
+        test::write_file(dir / "bad", bad);
         PipelineData flipped = sentinel();
         const StageStateLoad r = read_stage_state(flipped, stage, dir / "bad", "k");
         CHECK(!r.loaded);
@@ -476,7 +470,7 @@ TEST_CASE("stage state: every truncation and every byte flip of a small file is 
   for (std::size_t at = 0; at < good.size(); ++at) {
     for (const std::string& bad :
          {good.substr(0, at), good.substr(0, at) + char(good[at] ^ 0x5a) + good.substr(at + 1)}) {
-      write_bytes(dir / "bad", bad);
+      test::write_file(dir / "bad", bad);
       PipelineData data = sentinel();
       const StageStateLoad r = read_stage_state(data, "segment", dir / "bad", "k");
       if (!r.loaded && r.why.rfind("corrupt", 0) == 0 && same_all_fields(data, before)) ++refused;
@@ -562,7 +556,7 @@ TEST_CASE("stage state: hostile sizes with valid checksums are refused without h
   std::string bytes = read_bytes(dir / "seg");
   std::memcpy(bytes.data() + 16, &huge, 8);
   reseal_header(bytes);
-  write_bytes(dir / "claims", bytes);
+  test::write_file(dir / "claims", bytes);
   PipelineData data = sentinel();
   const StageStateLoad r = read_stage_state(data, "assemble", dir / "claims", "k");
   CHECK(!r.loaded);

@@ -10,6 +10,7 @@
 
 #include "pipeline/errors.h"
 #include "support/synthetic_volumes.h"
+#include "support/test_support.h"
 
 namespace {
 
@@ -65,11 +66,6 @@ double analytic_volume_mm3(const std::string& name) {
   return 0;
 }
 
-std::int64_t count(const Mask& m) {
-  std::int64_t n = 0;
-  for (auto v : m.voxels) n += v ? 1 : 0;
-  return n;
-}
 
 //! Fixtures built once per options: noise-free and default noise.
 const std::vector<SyntheticVolume>& fixtures(bool noisy) {
@@ -146,7 +142,7 @@ TEST_CASE("synthetic: truth volumes match the analytic volumes within 2 %", "[sy
   for (const SyntheticVolume& s : fixtures(false)) {
     const double expected = analytic_volume_mm3(s.name);
     const double h3 = s.voxel_mm * s.voxel_mm * s.voxel_mm;
-    const double got = static_cast<double>(count(s.truth)) * h3;
+    const double got = static_cast<double>(test::count_set(s.truth)) * h3;
     INFO(s.name << ": truth " << got << " mm^3, analytic " << expected << " mm^3");
     CHECK(got == Approx(expected).epsilon(0.02));
     // The truth never touches the grid border, except where the organ is cut by it.

@@ -20,7 +20,8 @@
 #include "support/volume_client_fixtures.h"
 
 using namespace psm;
-using namespace psm::volume_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::volume_test {
 namespace fs = std::filesystem;
 
 namespace {
@@ -368,3 +369,5 @@ TEST_CASE("MSH 4.1 with an unused vertex and an empty region: meshio and gmsh ke
   CHECK(g["physical"]["3"]["tets"] == 1);
   CHECK(g["physical_names"]["2"] == "spleen");
 }
+
+}  // namespace psm::volume_test

@@ -27,7 +27,8 @@
 #include "support/volume_client_fixtures.h"
 
 using namespace psm;
-using namespace psm::volume_test;
+// Inside the fixture family's namespace (not a using-directive): the suites are compiled as unity batches.
+namespace psm::volume_test {
 namespace fs = std::filesystem;
 
 // ======================================================================================================== Bullet
@@ -225,3 +226,5 @@ TEST_CASE("CalculiX: pressure on every organ's *SURFACE gives exact hydrostatic 
     for (int k = 0; k < 6; ++k) worst = std::max(worst, std::abs(s[k] - (k < 3 ? -p : 0.0)));
   CHECK(worst < 1e-5 * p);
 }
+
+}  // namespace psm::volume_test
