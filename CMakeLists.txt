@@ -100,6 +100,10 @@ foreach(_src IN LISTS _psmesh_lib_sources)
     file(RELATIVE_PATH _rel "${CMAKE_CURRENT_SOURCE_DIR}" "${_src}")
     get_filename_component(_group "${_rel}" DIRECTORY)
     set_source_files_properties("${_src}" PROPERTIES UNITY_GROUP "${_group}")
+  elseif(PSMESH_SANITIZE)
+    # Under the sanitizers (-O1) CGAL's kernel and AABB-tree layers are left as calls; -O2 inlines them and compiles in
+    # about the same time: the sanitizer suite's tests took 641 s at -O2 against 882 s at -O1 (one run each).
+    set_source_files_properties("${_src}" PROPERTIES COMPILE_OPTIONS -O2)
   endif()
 endforeach()
 set_target_properties(psmesh_lib PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)

@@ -7,6 +7,14 @@ add_library(psmesh_test_support OBJECT main.cpp support/test_support.cpp support
 psmesh_target_options(psmesh_test_support)
 # Catch's own main: -O1 is half the compile time of -O3 and runs nothing heavy.
 set_source_files_properties(main.cpp PROPERTIES COMPILE_OPTIONS -O1)
+# The CGAL oracle and test_assemble.cpp instantiate CGAL templates that the library instantiates too (AABB trees,
+# self-intersection tests); the linker keeps one copy of each, perhaps theirs, so they are optimised like the library's
+# CGAL files (-O2 under the sanitizers, see the top-level CMakeLists.txt).
+if(PSMESH_SANITIZE)
+  set_source_files_properties(support/cgal_oracle.cpp unit/test_assemble.cpp PROPERTIES COMPILE_OPTIONS -O2)
+else()
+  set_source_files_properties(unit/test_assemble.cpp PROPERTIES COMPILE_OPTIONS -O3)
+endif()
 target_link_libraries(psmesh_test_support PUBLIC psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES} TinyGLTF::TinyGLTF
   draco::draco)
 target_include_directories(psmesh_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
