@@ -20,6 +20,8 @@ option(PSMESH_BUILD_DATA_TESTS "Build the tests on the real exams of ../shared/d
 # libFuzzer targets of everything psmesh parses (clang), and ThreadSanitizer tests of the parallel parts.
 option(PSMESH_BUILD_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
 option(PSMESH_BUILD_TSAN "Build the ThreadSanitizer tests in tests/tsan/" OFF)
+# Unity batches: about half the compile time of those files; OFF recompiles only the edited file.
+option(PSMESH_UNITY_BUILD "Build the library's non-CGAL files and the test programs as unity batches" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(PsmeshTargetOptions)
@@ -106,7 +108,7 @@ foreach(_src IN LISTS _psmesh_lib_sources)
     set_source_files_properties("${_src}" PROPERTIES COMPILE_OPTIONS -O2)
   endif()
 endforeach()
-set_target_properties(psmesh_lib PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+set_target_properties(psmesh_lib PROPERTIES UNITY_BUILD ${PSMESH_UNITY_BUILD} UNITY_BUILD_MODE GROUP)
 
 # The CLI's commands (also linked by the tests, which call them directly) and the executable.
 add_library(psmesh_cli_commands STATIC pipeline/cli/commands.cpp pipeline/cli/slicer_module.cpp pipeline/cli/batch.cpp

@@ -20,7 +20,6 @@ struct RgbImage {
   }
 };
 
-//! \throw OutputError when the file cannot be written.
 //! The image as a PNG file's bytes (8-bit RGB, zlib level 9, each row filtered with the PNG filter of least absolute
 //! sum): the same image always gives the same bytes. \throw OutputError when zlib fails.
 std::string encode_png(const RgbImage& image);

@@ -6,14 +6,14 @@ add_library(psmesh_test_support OBJECT main.cpp support/test_support.cpp support
   support/cgal_oracle.cpp support/contact_fixtures.cpp support/bullet_client.cpp)
 psmesh_target_options(psmesh_test_support)
 # Catch's own main: -O1 is half the compile time of -O3 and runs nothing heavy.
-set_source_files_properties(main.cpp PROPERTIES COMPILE_OPTIONS -O1)
+set_source_files_properties(main.cpp PROPERTIES COMPILE_OPTIONS $<$<NOT:$<CONFIG:Debug>>:-O1>)
 # The CGAL oracle and test_assemble.cpp instantiate CGAL templates that the library instantiates too (AABB trees,
 # self-intersection tests); the linker keeps one copy of each, perhaps theirs, so they are optimised like the library's
 # CGAL files (-O2 under the sanitizers, see the top-level CMakeLists.txt).
 if(PSMESH_SANITIZE)
   set_source_files_properties(support/cgal_oracle.cpp unit/test_assemble.cpp PROPERTIES COMPILE_OPTIONS -O2)
 else()
-  set_source_files_properties(unit/test_assemble.cpp PROPERTIES COMPILE_OPTIONS -O3)
+  set_source_files_properties(unit/test_assemble.cpp PROPERTIES COMPILE_OPTIONS $<$<CONFIG:Release>:-O3>)
 endif()
 target_link_libraries(psmesh_test_support PUBLIC psmesh_lib Catch2::Catch2 CGAL::CGAL ${ITK_LIBRARIES} TinyGLTF::TinyGLTF
   draco::draco)
@@ -32,11 +32,11 @@ target_compile_definitions(psmesh_test_support PUBLIC
 # type's optimisation. So the suites define no two helpers of one name at file scope (shared ones live in
 # support/test_support.h) and open the fixture namespaces instead of using-directives.
 function(psmesh_test_build_options target)
-  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ${PSMESH_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE 8)
   if(PSMESH_SANITIZE)
     target_compile_options(${target} PRIVATE -O0)
   else()
-    target_compile_options(${target} PRIVATE -O1)
+    target_compile_options(${target} PRIVATE $<$<NOT:$<CONFIG:Debug>>:-O1>)  # a Debug build keeps -O0
   endif()
 endfunction()
 
