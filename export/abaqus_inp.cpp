@@ -186,12 +186,13 @@ CalculixDeck write_calculix_gravity_deck(const TetMesh& m, const std::filesystem
     if (!used[r]) continue;
     const CalculixMaterial& mat = options.materials[options.materials.size() == 1 ? 0 : r];
     const std::string& set = d.region_sets[r];
-    o += "*MATERIAL, NAME=M_" + set + "\n*ELASTIC\n" + abaqus_real(mat.youngs_modulus_mpa) + ", " + abaqus_real(mat.poisson_ratio) +
-         "\n*DENSITY\n" + abaqus_real(mat.density_tonne_per_mm3) + "\n*SOLID SECTION, ELSET=" + set + ", MATERIAL=M_" + set +
-         "\n";
+    o += "*MATERIAL, NAME=M_" + set + "\n*ELASTIC\n" + abaqus_real(mat.youngs_modulus_mpa) + ", " +
+         abaqus_real(mat.poisson_ratio) + "\n*DENSITY\n" + abaqus_real(mat.density_tonne_per_mm3) +
+         "\n*SOLID SECTION, ELSET=" + set + ", MATERIAL=M_" + set + "\n";
   }
-  o += "*BOUNDARY\n" + d.fixed_set + ", 1, 3\n*STEP\n*STATIC\n*DLOAD\nEALL, GRAV, " + abaqus_real(options.gravity_mm_per_s2) +
-       ", " + abaqus_real(g[0] / gn) + ", " + abaqus_real(g[1] / gn) + ", " + abaqus_real(g[2] / gn) + "\n";
+  o += "*BOUNDARY\n" + d.fixed_set + ", 1, 3\n*STEP\n*STATIC\n*DLOAD\nEALL, GRAV, " +
+       abaqus_real(options.gravity_mm_per_s2) + ", " + abaqus_real(g[0] / gn) + ", " + abaqus_real(g[1] / gn) + ", " +
+       abaqus_real(g[2] / gn) + "\n";
   o += "*NODE PRINT, NSET=NALL\nU\n*NODE PRINT, NSET=" + d.fixed_set +
        ", TOTALS=YES\nRF\n*NODE FILE\nU\n*EL FILE\nS\n"
        "*END STEP\n";

@@ -1,20 +1,16 @@
 // Binary little-endian PLY writer/reader for SurfaceMesh + per-vertex labels (see ply.h).
 #include "export/ply.h"
 
-#include "export/atomic_file.h"
-#include "export/binary_append.h"
-
-#include <bit>
 #include <cstring>
 #include <fstream>
 #include <sstream>
 
+#include "export/atomic_file.h"
+#include "export/binary_append.h"
 #include "pipeline/errors.h"
 
 namespace psm {
 namespace {
-
-
 
 template <class T>
 T get(const std::string& data, std::size_t& at, const std::filesystem::path& file) {

@@ -1,6 +1,5 @@
 #include "export/preview.h"
 
-
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -176,6 +175,5 @@ RgbImage render_preview(const Volume& volume, const SeedSet& seeds, const Vec3& 
   }
   return img;
 }
-
 
 }  // namespace psm

@@ -2,11 +2,7 @@
 // (see surface_io.h).
 #include "export/surface_io.h"
 
-#include "export/atomic_file.h"
-#include "export/binary_append.h"
-
 #include <algorithm>
-#include <bit>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
@@ -16,12 +12,13 @@
 #include <string>
 #include <vector>
 
+#include "export/atomic_file.h"
+#include "export/binary_append.h"
 #include "pipeline/errors.h"
 #include "psmesh/version.h"
 
 namespace psm {
 namespace {
-
 
 void validate(const SurfaceMesh& m, const char* fn) {
   const auto nv = static_cast<std::int64_t>(m.vertices_lps_mm.size());
@@ -35,8 +32,6 @@ void validate(const SurfaceMesh& m, const char* fn) {
                            "' has vertex index " + std::to_string(v) + " out of range (" + std::to_string(nv) +
                            " vertices)");
 }
-
-
 
 std::string text_9g(double v) {
   char b[32];

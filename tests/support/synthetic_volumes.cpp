@@ -99,7 +99,8 @@ Scene sphere_scene(double h) {
 
 Scene ellipsoid_scene(double h) {
   const Vec3 c{12.6, -40.2, 57.9};
-  const Mat3 R = product(rotation_deg({0, 0, 1}, 30), product(rotation_deg({0, 1, 0}, 20), rotation_deg({1, 0, 0}, 10)));
+  const Mat3 R =
+      product(rotation_deg({0, 0, 1}, 30), product(rotation_deg({0, 1, 0}, 20), rotation_deg({1, 0, 0}, 10)));
   const Mat3 Rt = transpose(R);
   const double* ax = sv::ellipsoid_axes_mm;
   const double min_axis = std::min({ax[0], ax[1], ax[2]});

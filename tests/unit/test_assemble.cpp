@@ -99,7 +99,6 @@ bool vertex_fans_ok(const std::vector<Triangle>& tris, std::size_t nv) {
   return true;
 }
 
-
 CMesh cgal_mesh(const std::vector<std::pair<const std::vector<Vec3>*, const std::vector<Triangle>*>>& parts) {
   CMesh m;
   for (const auto& [pos, tris] : parts) {

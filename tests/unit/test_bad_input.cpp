@@ -54,7 +54,6 @@ const Fixture& fixture() {
   return f;
 }
 
-
 //! Runs `psmesh run` with `args` into the good output folder and checks the failure contract.
 void expect_failure(std::vector<std::string> args, ExitCode code, const std::string& message_part) {
   const Fixture& f = fixture();
@@ -135,7 +134,8 @@ TEST_CASE("bad input: a MetaImage header whose ElementDataFile names a folder or
   expect_failure({(f.dir / "nul.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "has a control character in its MetaImage header line 7");
   // without CompressedDataSize the rest of the file is the stream: 48 zero bytes are not one
-  test::write_file(f.dir / "no_size.mha", head + "CompressedData = True\nElementDataFile = LOCAL\n" + std::string(48, '\0'));
+  test::write_file(f.dir / "no_size.mha",
+                   head + "CompressedData = True\nElementDataFile = LOCAL\n" + std::string(48, '\0'));
   expect_failure({(f.dir / "no_size.mha").string(), "--seeds", f.seeds.string()}, ExitCode::InputUnreadable,
                  "the compressed voxels of " + (f.dir / "no_size.mha").string() +
                      " give 0 bytes, its header announces 48 (the stream stops: unknown compression method)");
@@ -186,7 +186,7 @@ TEST_CASE("bad input: zero, negative and NaN spacing", "[bad-input]") {
     INFO("nrrd spacing " << bad);
     const auto p = f.dir / ("spacing_" + bad + ".nrrd");
     test::write_file(p, "NRRD0004\ntype: short\ndimension: 3\nsizes: 4 4 4\nspacings: 1 " + bad +
-                      " 1\nendian: little\nencoding: raw\n\n" + std::string(128, '\0'));
+                            " 1\nendian: little\nencoding: raw\n\n" + std::string(128, '\0'));
     expect_failure({p.string(), "--seeds", f.seeds.string()}, ExitCode::InvalidExam, "spacing");
   }
 }

@@ -34,7 +34,6 @@ std::vector<std::string> lines_of(const std::string& text) {
   return out;
 }
 
-
 //! A stand-in for the psmesh executable: a /bin/sh script.
 fs::path fake_psmesh(const fs::path& dir, const std::string& body) {
   const auto file = test::write_file(dir / "fake_psmesh.sh", "#!/bin/sh\n" + body + "\n");
@@ -318,7 +317,7 @@ TEST_CASE("run_batch: every exam runs, --force is passed on, an untouched report
   const auto m = read_batch_manifest(o.manifest);
   fs::create_directories(m.exams[0].output);
   test::write_file(m.exams[0].output / "report.json",
-             json{{"status", "ok"}, {"wall_s", 3.5}, {"stages", json::array()}}.dump());
+                   json{{"status", "ok"}, {"wall_s", 3.5}, {"stages", json::array()}}.dump());
   const BatchResult r = run_batch(o);
   CHECK(r.exams[0].status == "ok");
   CHECK(r.exams[0].reused);

@@ -36,7 +36,6 @@ BaselineInput input_for(const test::SyntheticVolume& s) {
   return in;
 }
 
-
 //! touching_balls: the first seed is the first ball's centre c1; the second ball's centre is c1 + (d, 0, 0).
 struct TouchingGeometry {
   Vec3 c1, c2;

@@ -7,8 +7,8 @@
 #include <catch2/catch.hpp>
 #include <random>
 
-#include "support/gltf_test_fixtures.h"
 #include "pipeline/errors.h"
+#include "support/gltf_test_fixtures.h"
 #include "support/test_support.h"
 
 using namespace psm;

@@ -134,7 +134,6 @@ TEST_CASE("MetaImage with one data file per slice (ElementDataFile pattern) is r
 
 namespace {
 
-
 //! n 16-bit values v0, v0+1, ... in the given byte order.
 std::string shorts(int n, int v0, bool big_endian) {
   std::string s;
@@ -165,8 +164,8 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
   SECTION("big-endian unsigned shorts after 5 skipped bytes, ElementSize for the spacing, Position for the offset") {
     test::write_file(dir / "be.raw", "JUNK!" + shorts(12, 1000, true));
     test::write_file(dir / "be.mhd", "ObjectType = Image\n" + grid +
-                                    "ElementType = MET_USHORT\nElementSize = 0.5 0.25 3\nPosition = 1 -2 3.5\n"
-                                    "BinaryDataByteOrderMSB = True\nHeaderSize = 5\nElementDataFile = be.raw\n");
+                                         "ElementType = MET_USHORT\nElementSize = 0.5 0.25 3\nPosition = 1 -2 3.5\n"
+                                         "BinaryDataByteOrderMSB = True\nHeaderSize = 5\nElementDataFile = be.raw\n");
     const Exam e = read_exam(dir / "be.mhd", IngestOptions{});
     CHECK(e.image.grid.spacing_mm == Vec3{0.5, 0.25, 3});
     CHECK(e.image.grid.origin_mm == Vec3{1, -2, 3.5});
@@ -179,12 +178,15 @@ TEST_CASE("MetaImage variants psmesh reads itself: byte order, HeaderSize, LIST,
     test::write_file(dir / "tail.mhd", grid + "ElementType = MET_SHORT\nHeaderSize = -1\nElementDataFile = tail.raw\n");
     const Exam e = read_exam(dir / "tail.mhd", IngestOptions{});
     for (int v = 0; v < 12; ++v) CHECK(e.image.voxels[v] == -5.0f + v);
-    test::write_file(dir / "local.mha", grid + "ElementType = MET_SHORT\nElementDataFile = Local\n" + shorts(12, 7, false));
+    test::write_file(dir / "local.mha",
+                     grid + "ElementType = MET_SHORT\nElementDataFile = Local\n" + shorts(12, 7, false));
     CHECK(read_exam(dir / "local.mha", IngestOptions{}).image.voxels[11] == 18.0f);
     // 4-D, the fourth axis of size 1; the direction of axis a is row a of the 4x4 TransformMatrix
-    test::write_file(dir / "four.mha", "NDims = 4\nDimSize = 3 2 2 1\nElementType = MET_SHORT\n"
-                                  "TransformMatrix = 0 1 0 0  -1 0 0 0  0 0 1 0  0 0 0 1\nElementSpacing = 1 2 3 9\n"
-                                  "ElementDataFile = LOCAL\n" + shorts(12, 0, false));
+    test::write_file(dir / "four.mha",
+                     "NDims = 4\nDimSize = 3 2 2 1\nElementType = MET_SHORT\n"
+                     "TransformMatrix = 0 1 0 0  -1 0 0 0  0 0 1 0  0 0 0 1\nElementSpacing = 1 2 3 9\n"
+                     "ElementDataFile = LOCAL\n" +
+                         shorts(12, 0, false));
     const Exam f = read_exam(dir / "four.mha", IngestOptions{});
     CHECK(f.image.grid.size == Index3{3, 2, 2});
     CHECK(f.image.grid.direction[1][0] == 1.0);   // axis i runs along +P
@@ -256,7 +258,7 @@ TEST_CASE("NRRD: a field line over 400 characters is refused before ITK's NrrdIO
   const std::string data(4 * 4 * 4 * 2, '\0');
   const std::string head = "NRRD0004\ntype: int16\ndimension: 3\nsizes: 4 4 4\nendian: little\n";
   test::write_file(dir / "long_notes.nrrd", head + "# " + std::string(5000, 'c') + "\nnote:=" + std::string(5000, 'v') +
-                                           "\nencoding: raw\n\n" + data);
+                                                "\nencoding: raw\n\n" + data);
   CHECK(read_exam(dir / "long_notes.nrrd", IngestOptions{}).image.grid.size == Index3{4, 4, 4});
   test::write_file(dir / "long_field.nrrd", head + "encoding: " + std::string(1000, 't') + "\n\n" + data);
   CHECK_THAT(refusal(dir / "long_field.nrrd"),

@@ -50,7 +50,6 @@ std::map<std::string, std::string> asset_hashes(const fs::path& dir) {
   return h;
 }
 
-
 std::map<std::string, bool> restored_stages(const fs::path& dir) {
   const auto report = nlohmann::json::parse(test::read_file(dir / "report.json"));
   std::map<std::string, bool> r;

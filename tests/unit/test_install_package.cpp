@@ -19,7 +19,6 @@ namespace {
 
 std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
-
 std::pair<int, std::string> build(const fs::path& build_dir) {
   return test::run_shell("cmake --build " + q(build_dir) + " 2>&1");
 }

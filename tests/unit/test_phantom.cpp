@@ -30,7 +30,6 @@ PhantomOptions small_options() { return {.size = {64, 56, 24}, .spacing_mm = {2.
 
 double voxel_ml(const Grid& g) { return g.spacing_mm[0] * g.spacing_mm[1] * g.spacing_mm[2] / 1000.0; }
 
-
 double mean_in(const Volume& v, const Mask& m) {
   double sum = 0;
   std::int64_t n = 0;

@@ -14,7 +14,6 @@ namespace {
 
 using namespace psm;
 
-
 Grid oblique_grid() {
   Grid g;
   g.size = {20, 30, 8};

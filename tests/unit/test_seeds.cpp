@@ -11,7 +11,6 @@ using namespace psm;
 
 namespace {
 
-
 std::string markups(const std::string& system, const std::string& name, const std::string& points) {
   return R"({"markups": [{"type": "Fiducial", "coordinateSystem": ")" + system + R"(", "coordinateUnits": "mm",
              "name": ")" + name + R"(", "controlPoints": [)" + points + "]}]}";
@@ -33,7 +32,7 @@ Exam small_exam(Modality modality, float fill) {
 TEST_CASE("Markups JSON: LPS kept, RAS converted, organ from the node name", "[seeds]") {
   const auto dir = test::fresh_dir("seeds-markups");
   test::write_file(dir / "lps.mrk.json",
-             markups("LPS", "liver_seeds", R"({"label": "deepest", "position": [-95.04, -167.32, 394.3]},
+                   markups("LPS", "liver_seeds", R"({"label": "deepest", "position": [-95.04, -167.32, 394.3]},
                                               {"label": "u", "position": [1, 2, 3], "positionStatus": "undefined"})"));
   test::write_file(dir / "ras.mrk.json", markups("RAS", "spleen", R"({"label": "a", "position": [10, 20, 30]})"));
   const SeedSet lps = read_markups_json(dir / "lps.mrk.json");
@@ -71,7 +70,8 @@ TEST_CASE("Markups JSON errors", "[seeds]") {
 
 TEST_CASE("CSV seeds and --seed strings", "[seeds]") {
   const auto dir = test::fresh_dir("seeds-csv");
-  test::write_file(dir / "s.csv", "# frame: RAS\norgan,label,x,y,z,frame\nliver,a,1,2,3,\nliver,b,1,2,3,LPS\nspleen,c,4,5,6,RAS\n");
+  test::write_file(dir / "s.csv",
+                   "# frame: RAS\norgan,label,x,y,z,frame\nliver,a,1,2,3,\nliver,b,1,2,3,LPS\nspleen,c,4,5,6,RAS\n");
   const SeedSet mixed = read_seed_csv(dir / "s.csv");  // an empty frame cell takes the default frame
   REQUIRE(mixed[0].points[0].lps_mm == Vec3{-1, -2, 3});
   REQUIRE(mixed[0].points[1].lps_mm == Vec3{1, 2, 3});

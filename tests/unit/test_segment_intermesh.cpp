@@ -53,7 +53,6 @@ Grid centred_grid(const Index3& n, const Vec3& spacing, const Mat3& dir, const V
   return g;
 }
 
-
 double voxel_volume(const Grid& g) { return g.spacing_mm[0] * g.spacing_mm[1] * g.spacing_mm[2]; }
 
 // ---- inter-mesh fixtures ----

@@ -21,7 +21,6 @@ namespace {
 
 using Edge = std::pair<std::int32_t, std::int32_t>;
 
-
 double max_dist(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
   double d = 0;
   for (std::size_t i = 0; i < a.size(); ++i) d = std::max(d, norm(a[i] - b[i]));

@@ -21,7 +21,6 @@ namespace {
 
 fs::path source_dir() { return PSMESH_SOURCE_DIR; }
 
-
 void require_snakemake() {
   const auto [code, out] = test::run_shell("snakemake --version 2>&1");
   if (code != 0) FAIL("snakemake is not installed or does not run (" << out << "): apt-get install snakemake");
@@ -33,8 +32,9 @@ void require_snakemake() {
 std::pair<int, std::string> snakemake(const fs::path& dir, const std::string& extra, const std::string& manifest) {
   const auto src = source_dir();
   const std::string cmd = "export USER=\"${USER:-$(id -un)}\" && cd " + test::shell_quote(dir) + " && snakemake -s " +
-                          test::shell_quote(src / "workflow" / "Snakefile") + " -d " + test::shell_quote(dir) + " " + extra +
-                          " --config psmesh=" + test::shell_quote(PSMESH_CLI_PATH) + " manifest=" + manifest + " 2>&1";
+                          test::shell_quote(src / "workflow" / "Snakefile") + " -d " + test::shell_quote(dir) + " " +
+                          extra + " --config psmesh=" + test::shell_quote(PSMESH_CLI_PATH) + " manifest=" + manifest +
+                          " 2>&1";
   return test::run_shell(cmd);
 }
 
@@ -164,8 +164,8 @@ TEST_CASE("the Snakemake workflow runs a manifest of three exams, then nothing, 
 
   {  // the Slurm profile passes a dry run: three psmesh jobs with the profile's threads and resources
     const auto src = source_dir();
-    const auto dry =
-        snakemake(dir, "-n -R psmesh --profile " + test::shell_quote(src / "workflow" / "profiles" / "slurm"), "manifest.json");
+    const auto dry = snakemake(
+        dir, "-n -R psmesh --profile " + test::shell_quote(src / "workflow" / "profiles" / "slurm"), "manifest.json");
     INFO(dry.second);
     REQUIRE(dry.first == 0);
     REQUIRE_THAT(dry.second, Catch::Contains("This was a dry-run"));
@@ -176,7 +176,8 @@ TEST_CASE("the Snakemake workflow runs a manifest of three exams, then nothing, 
   }
   {  // the local profile's dry run finds nothing to do
     const auto src = source_dir();
-    const auto dry = snakemake(dir, "-n --profile " + test::shell_quote(src / "workflow" / "profiles" / "local"), "manifest.json");
+    const auto dry =
+        snakemake(dir, "-n --profile " + test::shell_quote(src / "workflow" / "profiles" / "local"), "manifest.json");
     INFO(dry.second);
     REQUIRE(dry.first == 0);
     REQUIRE_THAT(dry.second, Catch::Contains("Nothing to be done"));
@@ -261,8 +262,8 @@ TEST_CASE("the Snakemake workflow runs two exams as Slurm jobs through the Slurm
   for (const auto& e : fs::directory_iterator(dir / ".snakemake" / "slurm_logs" / "rule_psmesh"))
     slurm_logs += e.is_regular_file();
   REQUIRE(slurm_logs == 2);
-  const auto again =
-      snakemake(dir, "--profile " + test::shell_quote(source_dir() / "workflow" / "profiles" / "slurm"), "manifest.json");
+  const auto again = snakemake(dir, "--profile " + test::shell_quote(source_dir() / "workflow" / "profiles" / "slurm"),
+                               "manifest.json");
   INFO(again.second);
   REQUIRE(again.first == 0);
   REQUIRE_THAT(again.second, Catch::Contains("Nothing to be done"));

@@ -2,7 +2,6 @@
 // inside the truth, intensity statistics (organ, background, noise, partial volume, inner structures), grids and
 // determinism.
 #include <catch2/catch.hpp>
-
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -65,7 +64,6 @@ double analytic_volume_mm3(const std::string& name) {
   FAIL("no analytic volume for " << name);
   return 0;
 }
-
 
 //! Fixtures built once per options: noise-free and default noise.
 const std::vector<SyntheticVolume>& fixtures(bool noisy) {
