@@ -24,7 +24,8 @@ endif()
 set(PSMESH_API_DETAIL_HEADERS
   pipeline/config.h pipeline/console.h pipeline/limits_options.h pipeline/output_options.h pipeline/params.h pipeline/geometry.h
   pipeline/mesh.h pipeline/volume.h export/surface_io.h
-  stages/assemble/assemble_options.h stages/export/export_options.h stages/ingest/ingest_options.h
+  stages/assemble/assemble_options.h stages/assemble/mask_surface_fill.h stages/export/export_options.h
+  stages/ingest/ingest_options.h
   stages/preprocess/preprocess_options.h stages/tetrahedralize/tetrahedralize_options.h
   stages/segment/deform_options.h stages/segment/displacement.h stages/segment/quad_sphere.h
   stages/segment/laplacian.h stages/segment/segment_options.h stages/segment/self_intersection.h)

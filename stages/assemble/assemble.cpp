@@ -393,6 +393,8 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                               .seam_anchor_mm = options.mask_seam_anchor_voxels < 0.0
                                                     ? -1.0
                                                     : options.mask_seam_anchor_voxels * options.voxel_mm,
+                              .seam_fill = options.mask_seam_fill,
+                              .bridge_length_mm = options.mask_bridge_length_voxels * options.voxel_mm,
                               .facet_size_rel = 1.0 / options.mask_voxel_rel,       // facets about one work voxel
                               .facet_distance_rel = 0.25 / options.mask_voxel_rel,  // a quarter voxel from the level
                               .closing_candidates_mm = std::move(closing_voxels),
@@ -434,6 +436,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     r.seam_vertices.clear();
     r.path = AssemblePath::MaskSurface;
     r.mask_closing_voxels = ms.closing_mm / options.voxel_mm;
+    r.mask_seam_fill = ms.seam_fill == SeamFill::Bridges ? "bridges" : "dilation";
     return true;
   };
   try {

@@ -7,6 +7,7 @@
 
 #include "pipeline/geometry.h"
 #include "pipeline/params.h"
+#include "stages/assemble/mask_surface_fill.h"
 
 namespace psm {
 
@@ -89,6 +90,11 @@ struct AssembleOptions {
   //! partial meshes dropped on five of six (e.g. MR01 4.5 -> 3.5 mm; MR02 5.14 -> 5.18 mm); the surface masks' Dice
   //! moved by -0.003 to +0.004.
   double mask_seam_anchor_voxels = 0.0;
+  //! Mask fallback: the seam fill (mask_surface.h SeamFill): dilation (mask_seam_gap_voxels, mask_seam_anchor_voxels),
+  //! bridges (contact_bridges.h, up to mask_bridge_length_voxels long), or bridges-first: per closing, the bridges
+  //! when their closed mask has no handle, else the dilation fill.
+  SeamFill mask_seam_fill = SeamFill::BridgesFirst;
+  double mask_bridge_length_voxels = 3.0;
   //! Mask fallback (snap_to_parts.h): the reconstructed surface is pulled back onto the partial meshes' free faces
   //! within this reach (work voxels), a quarter voxel per iteration, keeping every triangle angle above
   //! mask_snap_min_angle_deg (or where it was); 0 = off.
@@ -133,6 +139,14 @@ struct AssembleOptions {
                  "mask fallback: gaps up to this wide between two meshes are filled"),
             real("mask_seam_anchor_voxels", mask_seam_anchor_voxels, -1.0, 100.0, "voxels",
                  "mask fallback: seam fill only this far beyond the gap from static vertices of two meshes; < 0 = off"),
+            choice("mask_seam_fill", mask_seam_fill,
+                   {{SeamFill::Dilation, "dilation"},
+                    {SeamFill::Bridges, "bridges"},
+                    {SeamFill::BridgesFirst, "bridges-first"}},
+                   "mask fallback seam fill: dilation = voxels near two meshes, bridges = prisms across the contact "
+                   "gaps, bridges-first = per closing the bridges unless they leave handles, else dilation"),
+            real("mask_bridge_length_voxels", mask_bridge_length_voxels, 0.01, 100.0, "voxels",
+                 "mask fallback: longest contact bridge"),
             real("mask_closing_voxels", mask_closing_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: morphological closing radius (removes thin tunnels)"),
             real("mask_snap_reach_voxels", mask_snap_reach_voxels, 0.0, 100.0, "voxels",

@@ -23,22 +23,22 @@ K::Point_3 point(const Vec3& p) { return {p[0], p[1], p[2]}; }
 
 }  // namespace
 
-ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
+std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vector<PartialMesh>& meshes) {
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     const PartialMesh& p = meshes[m];
     if (p.is_static.size() != p.vertices_lps_mm.size())
-      throw InvalidInput("contact_gap: mesh " + std::to_string(m) + " has " + std::to_string(p.is_static.size()) +
+      throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + " has " + std::to_string(p.is_static.size()) +
                          " static flags for " + std::to_string(p.vertices_lps_mm.size()) + " vertices");
     for (const Triangle& t : p.triangles)
       for (std::int32_t v : t)
         if (v < 0 || static_cast<std::size_t>(v) >= p.vertices_lps_mm.size())
-          throw InvalidInput("contact_gap: mesh " + std::to_string(m) + ": vertex index " + std::to_string(v) +
+          throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + ": vertex index " + std::to_string(v) +
                              " out of range");
   }
-  ContactGap g;
-  std::vector<double> distances;
+  std::vector<std::vector<ClosestOnOther>> out(meshes.size());
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     const PartialMesh& p = meshes[m];
+    out[m].resize(p.vertices_lps_mm.size());
     if (std::none_of(p.is_static.begin(), p.is_static.end(), [](std::uint8_t s) { return s != 0; })) continue;
     std::vector<K::Triangle_3> others;
     for (std::size_t o = 0; o < meshes.size(); ++o) {
@@ -53,6 +53,22 @@ ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
     if (others.empty()) continue;
     Tree tree(others.begin(), others.end());
     tree.accelerate_distance_queries();
+    for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v) {
+      if (!p.is_static[v]) continue;
+      const K::Point_3 c = tree.closest_point(point(p.vertices_lps_mm[v]));
+      const Vec3 q{c.x(), c.y(), c.z()};
+      out[m][v] = {norm(q - p.vertices_lps_mm[v]), q};
+    }
+  }
+  return out;
+}
+
+ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
+  const std::vector<std::vector<ClosestOnOther>> closest = closest_on_other_meshes(meshes);
+  ContactGap g;
+  std::vector<double> distances;
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const PartialMesh& p = meshes[m];
     std::vector<double> area(p.vertices_lps_mm.size(), 0.0);
     for (const Triangle& t : p.triangles) {
       const Vec3& a = p.vertices_lps_mm[static_cast<std::size_t>(t[0])];
@@ -62,8 +78,8 @@ ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
       for (std::int32_t v : t) area[static_cast<std::size_t>(v)] += third;
     }
     for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v) {
-      if (!p.is_static[v]) continue;
-      const double d = std::sqrt(tree.squared_distance(point(p.vertices_lps_mm[v])));
+      const double d = closest[m][v].distance_mm;
+      if (d < 0.0) continue;
       g.volume_mm3 += 0.5 * area[v] * d;
       distances.push_back(d);
     }

@@ -18,6 +18,16 @@ struct ContactGap {
   std::int64_t static_vertices = 0;
 };
 
+//! A static vertex's closest point on the other meshes of its organ.
+struct ClosestOnOther {
+  double distance_mm = -1.0;  //!< -1: not a static vertex, or no other mesh
+  Vec3 point_lps_mm{0, 0, 0};
+};
+
+//! Per mesh and vertex (#V each), the exact closest point of every static vertex on the triangles of the other meshes
+//! (CGAL AABB tree). \throw psm::InvalidInput when a mesh's flags or indices do not fit its vertices.
+std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vector<PartialMesh>& meshes);
+
 //! The contact gap of `meshes` (exact closest points on the other meshes' triangles, CGAL AABB tree). A single mesh,
 //! or meshes without static vertices, have none. \throw psm::InvalidInput when a mesh's flags or indices do not fit
 //! its vertices.

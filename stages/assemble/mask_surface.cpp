@@ -20,6 +20,7 @@
 
 #include "pipeline/errors.h"
 #include "pipeline/volume.h"
+#include "stages/assemble/contact_bridges.h"
 #include "stages/evaluate/metrics.h"
 #include "stages/segment/organ_mask.h"
 #include "stages/segment/rasterize.h"
@@ -185,7 +186,7 @@ std::int64_t components(const Mask& m, int connectivity) {
 }
 
 //! The field whose 0.5 level is meshed: `mask` (taken) closed by closing_mm (d_in: its squared distance transform,
-//! when the caller has it) with cavities filled, then blurred; sets result.prescreen_genus.
+//! when the caller has it) with cavities filled, then blurred; sets result.prescreen_genus and prescreen_voxels.
 Volume closed_field(Mask mask, const MaskSurfaceOptions& o, double closing_mm, const Image<double>* d_in,
                     MaskSurfaceResult& result) {
   close_and_fill(mask, closing_mm, d_in);
@@ -194,6 +195,7 @@ Volume closed_field(Mask mask, const MaskSurfaceOptions& o, double closing_mm, c
   blur(field, o.blur_sigma_voxels);
   for (std::size_t i = 0; i < field.voxels.size(); ++i) mask.voxels[i] = field.voxels[i] >= 0.5f ? 1 : 0;
   result.prescreen_genus = voxel_genus(mask);
+  result.prescreen_voxels = std::count(mask.voxels.begin(), mask.voxels.end(), std::uint8_t{1});
   return field;
 }
 
@@ -289,7 +291,7 @@ std::int64_t voxel_genus(const Mask& m, int connectivity) {
 
 struct UnionMaskCache::Entry {
   Grid grid;
-  double seam_gap_mm = 0.0, anchor_mm = -1.0;
+  double seam_gap_mm = 0.0, anchor_mm = -1.0, bridges_mm = 0.0;  //!< the fill (bridges_mm > 0: bridges only)
   OrganMaskResult om;
   Image<double> d_in;  //!< squared distance transform (mm^2) of om.mask
 };
@@ -331,46 +333,85 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     grid.size[a] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a] + 2.0 * margin) / h)) + 1;
   }
   const bool anchored = o.seam_anchor_mm >= 0.0 && meshes.size() > 1;
-  const double anchor_mm = anchored ? o.seam_anchor_mm : -1.0;
-  std::shared_ptr<const UnionMaskCache::Entry> union_mask;
-  if (cache && cache->entry && same_grid(cache->entry->grid, grid) && cache->entry->seam_gap_mm == o.seam_gap_mm &&
-      cache->entry->anchor_mm == anchor_mm) {
-    union_mask = cache->entry;
-    ++cache->reuses;
-  } else {
-    OrganMaskOptions mo{.seam_gap_mm = o.seam_gap_mm};
-    if (anchored) {
+  // The union masks to choose from, in order: the contact bridges and / or the dilation fill.
+  struct Fill {
+    double seam_gap_mm, anchor_mm, bridges_mm;
+  };
+  std::vector<Fill> fills;
+  const bool several = meshes.size() > 1;
+  if (o.seam_fill == SeamFill::BridgesFirst && several) fills.push_back({0.0, -1.0, o.bridge_length_mm});
+  if (o.seam_fill != SeamFill::Bridges || !several)
+    fills.push_back({o.seam_gap_mm, anchored ? o.seam_anchor_mm : -1.0, 0.0});
+  if (o.seam_fill == SeamFill::Bridges && several) fills.push_back({0.0, -1.0, o.bridge_length_mm});
+  auto union_mask = [&](const Fill& f) {
+    if (cache) {
+      std::erase_if(cache->entries, [&](const auto& e) { return !same_grid(e->grid, grid); });
+      for (const auto& e : cache->entries)
+        if (e->seam_gap_mm == f.seam_gap_mm && e->anchor_mm == f.anchor_mm && e->bridges_mm == f.bridges_mm) {
+          ++cache->reuses;
+          return e;
+        }
+    }
+    OrganMaskOptions mo{.seam_gap_mm = f.seam_gap_mm};
+    if (f.anchor_mm >= 0.0) {
       for (const PartialMesh& p : meshes) {
         std::vector<Vec3> anchors;
         for (std::size_t v = 0; v < p.vertices_lps_mm.size() && v < p.is_static.size(); ++v)
           if (p.is_static[v]) anchors.push_back(p.vertices_lps_mm[v]);
         mo.seam_anchors.push_back(std::move(anchors));
       }
-      mo.anchor_radius_mm = o.seam_anchor_mm;
+      mo.anchor_radius_mm = f.anchor_mm;
     }
     auto e = std::make_shared<UnionMaskCache::Entry>();
     e->grid = grid;
-    e->seam_gap_mm = o.seam_gap_mm;
-    e->anchor_mm = anchor_mm;
+    e->seam_gap_mm = f.seam_gap_mm;
+    e->anchor_mm = f.anchor_mm;
+    e->bridges_mm = f.bridges_mm;
     e->om = organ_mask(closed, grid, mo);
+    if (f.bridges_mm > 0.0)
+      e->om.seam_voxels += add_contact_bridges(e->om.mask, meshes, {.max_length_mm = f.bridges_mm}).added_voxels;
     // One dilation distance serves every closing; only the erosion is per radius.
     if (e->om.union_voxels + e->om.seam_voxels > 0) e->d_in = squared_distance_transform_mm2(e->om.mask);
-    union_mask = e;
-    if (cache) cache->entry = union_mask;
-  }
-  const OrganMaskResult& om = union_mask->om;
-  const Image<double>& d_in = union_mask->d_in;
+    std::shared_ptr<const UnionMaskCache::Entry> shared = e;
+    if (cache) cache->entries.push_back(shared);
+    return shared;
+  };
+  // Computed when first needed: with BridgesFirst the dilation fill only when the bridges leave handles.
+  std::vector<std::shared_ptr<const UnionMaskCache::Entry>> masks(fills.size());
+  auto mask_of = [&](std::size_t f) -> const UnionMaskCache::Entry& {
+    if (!masks[f]) {
+      masks[f] = union_mask(fills[f]);
+      if (masks[f]->om.union_voxels + masks[f]->om.seam_voxels == 0)
+        throw TopologyError("surface_from_union_mask: the union mask is empty");
+    }
+    return *masks[f];
+  };
   MaskSurfaceResult result;
-  result.mask_voxels = om.union_voxels + om.seam_voxels;
-  if (result.mask_voxels == 0) throw TopologyError("surface_from_union_mask: the union mask is empty");
+  mask_of(0);
   for (std::size_t c = 0; c < closings.size(); ++c) {
-    const Volume field = closed_field(om.mask, o, closings[c], &d_in, result);
+    // The first fill whose closed field has no handle by the screen, else the one with the fewest (the first on ties).
+    std::size_t best = 0;
+    Volume best_field;
+    std::int64_t best_genus = 0, best_voxels = 0;
+    for (std::size_t f = 0; f < fills.size(); ++f) {
+      const UnionMaskCache::Entry& m = mask_of(f);
+      MaskSurfaceResult screen;
+      Volume field = closed_field(m.om.mask, o, closings[c], &m.d_in, screen);
+      if (f == 0 || screen.prescreen_genus < best_genus)
+        best = f, best_field = std::move(field), best_genus = screen.prescreen_genus,
+        best_voxels = screen.prescreen_voxels;
+      if (best_genus <= 0) break;
+    }
+    result.prescreen_genus = best_genus;
+    result.prescreen_voxels = best_voxels;
     result.closing_mm = closings[c];
+    result.seam_fill = fills[best].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
+    result.mask_voxels = masks[best]->om.union_voxels + masks[best]->om.seam_voxels;
     if (o.skip_if_handles && result.prescreen_genus > 0 && !(c == 0 && o.mesh_first_candidate)) {
       result.screened_out.emplace_back(closings[c], result.prescreen_genus);
       continue;
     }
-    mesh_field(field, o, lo, hi, margin, result);
+    mesh_field(best_field, o, lo, hi, margin, result);
     break;
   }
   return result;

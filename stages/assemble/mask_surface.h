@@ -21,6 +21,9 @@ struct MaskSurfaceOptions {
   //! two meshes (OrganMaskOptions::seam_anchors): the gap between contact patches, not the open creases beyond
   //! their rims. < 0: the seam fill acts wherever two meshes are within seam_gap_mm.
   double seam_anchor_mm = -1.0;
+  //! surface_from_union_mask: how the seams between the meshes are filled (SeamFill).
+  SeamFill seam_fill = SeamFill::Dilation;
+  double bridge_length_mm = 3.0;    //!< Bridges / BridgesFirst: longest contact bridge (contact_bridges.h), > 0
   double closing_mm = 1.0;          //!< morphological closing radius (removes thin tunnels); cavities are always filled
   double blur_sigma_voxels = 0.7;   //!< Gaussian blur of the mask before the 0.5 level is meshed; 0 = none
   double facet_size_rel = 1.0;      //!< Delaunay ball radius bound, relative to voxel_mm
@@ -43,6 +46,8 @@ struct MaskSurfaceResult {
   SurfaceMesh surface;           //!< closed, outward; the largest component
   std::int64_t mask_voxels = 0;  //!< inside the union (seams included)
   std::int64_t components_dropped = 0;
+  std::int64_t prescreen_voxels = 0;        //!< voxels of that closed, blurred mask at the 0.5 level
+  SeamFill seam_fill = SeamFill::Dilation;  //!< the fill of the surface (Dilation or Bridges)
   std::int64_t prescreen_genus = -1;  //!< voxel_genus of the closed, blurred mask at the 0.5 level (-1: not computed)
   double closing_mm = 0.0;            //!< the closing radius of the surface (or of the last candidate screened)
   //! skip_if_handles: the candidates skipped, (closing radius mm, voxel genus) in order.
@@ -62,7 +67,7 @@ std::int64_t voxel_genus(const Mask& mask, int connectivity = 26);
 //! serves one set of meshes: the caller must not pass it with other meshes.
 struct UnionMaskCache {
   struct Entry;
-  std::shared_ptr<const Entry> entry;  //!< the last union computed
+  std::vector<std::shared_ptr<const Entry>> entries;  //!< the unions computed on the last grid, one per seam fill
   int reuses = 0;                      //!< calls that took it instead of computing it again
 };
 

@@ -90,44 +90,7 @@ inline SurfaceMesh octasphere(const Vec3& c, double r, int levels, const std::st
                            levels, c, r, organ);
 }
 
-//! Axis-aligned box [lo, hi] with every face split into n x n quads (2 triangles each), CCW outward.
-inline SurfaceMesh box(const Vec3& lo, const Vec3& hi, int n, const std::string& organ) {
-  SurfaceMesh m;
-  m.organ = organ;
-  std::map<std::array<int, 3>, int> id;
-  const auto vertex = [&](std::array<int, 3> ijk) {
-    const auto it = id.find(ijk);
-    if (it != id.end()) return it->second;
-    Vec3 p;
-    for (int a = 0; a < 3; ++a) p[a] = lo[a] + (hi[a] - lo[a]) * ijk[a] / n;
-    m.vertices_lps_mm.push_back(p);
-    return id[ijk] = static_cast<int>(m.vertices_lps_mm.size()) - 1;
-  };
-  for (int a = 0; a < 3; ++a)
-    for (int side = 0; side <= n; side += n) {
-      const int b = (a + 1) % 3, c = (a + 2) % 3;  // e_b x e_c = e_a
-      for (int u = 0; u < n; ++u)
-        for (int v = 0; v < n; ++v) {
-          std::array<int, 3> q[4];
-          const int uv[4][2] = {{u, v}, {u + 1, v}, {u + 1, v + 1}, {u, v + 1}};
-          for (int k = 0; k < 4; ++k) {
-            q[k][a] = side;
-            q[k][b] = uv[k][0];
-            q[k][c] = uv[k][1];
-          }
-          int w[4];
-          for (int k = 0; k < 4; ++k) w[k] = vertex(q[k]);
-          if (side == n) {
-            m.triangles.push_back({w[0], w[1], w[2]});
-            m.triangles.push_back({w[0], w[2], w[3]});
-          } else {
-            m.triangles.push_back({w[0], w[2], w[1]});
-            m.triangles.push_back({w[0], w[3], w[2]});
-          }
-        }
-    }
-  return m;
-}
+using test::box;
 
 struct Family {
   std::string name;

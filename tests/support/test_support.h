@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "pipeline/geometry.h"
+#include "pipeline/mesh.h"
 #include "pipeline/volume.h"
 
 namespace psm::test {
@@ -58,5 +59,8 @@ std::int64_t count_set(const Mask& mask);
 
 //! Rotation by `angle_rad` about `axis` (normalised here), right-handed (Rodrigues).
 Mat3 rotation(Vec3 axis, double angle_rad);
+
+//! Axis-aligned box [lo, hi] with every face split into n x n quads (2 triangles each), CCW outward.
+SurfaceMesh box(const Vec3& lo, const Vec3& hi, int n, const std::string& organ);
 
 }  // namespace psm::test

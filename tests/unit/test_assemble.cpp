@@ -17,12 +17,14 @@
 
 #include "pipeline/errors.h"
 #include "stages/assemble/assemble.h"
+#include "stages/assemble/contact_bridges.h"
 #include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
 #include "stages/assemble/mesh_checks.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
 #include "stages/assemble/zipper.h"
+#include "stages/segment/organ_mask.h"
 #include "stages/segment/quad_sphere.h"
 #include "support/cgal_oracle.h"
 #include "support/contact_fixtures.h"
@@ -575,8 +577,9 @@ TEST_CASE("assemble: the union-mask surface alone gives a valid surface near the
   for (const std::string name : {"two", "eight"}) {
     const test::ContactFixture& f = test::contact_fixture(name);
     const std::vector<PartialMesh> parts = partial_meshes_of(f.deformed, 0);
-    const AssembleResult r =
-        assemble_organ(parts, name, {.try_stitch = false, .try_union = false, .voxel_mm = f.voxel_mm});
+    const AssembleResult r = assemble_organ(
+        parts, name,
+        {.try_stitch = false, .try_union = false, .mask_seam_fill = SeamFill::Dilation, .voxel_mm = f.voxel_mm});
     CHECK(r.path == AssemblePath::MaskSurface);
     const Topology t = topology(r.surface.triangles, r.surface.vertices_lps_mm.size());
     CHECK(t.closed_oriented);
@@ -584,15 +587,29 @@ TEST_CASE("assemble: the union-mask surface alone gives a valid surface near the
     CHECK(t.euler == 2);
     CHECK(t.components == 1);
     CHECK_FALSE(test::cgal_self_intersects(r.surface.vertices_lps_mm, r.surface.triangles));
-    // The seams, the contact creases and the voids at junctions are filled, so it encloses more than the partial
-    // meshes: measured +12 % (two) and +35 % (eight) with seam gap 3 voxels and closing 1.5 voxels (which the phantom
-    // needs for genus 0: 1 voxel left 3-17 handles), +8.7 % and +30.9 % with the seam fill anchored at the static
-    // vertices (the default since 2026-12-23), against +0.5 % and +1.5 % of the stitch and union paths. The bound only
-    // catches a runaway fill; this path is the last resort.
+    // With the dilation fill the seams, the contact creases and the voids at junctions are filled, so it encloses
+    // more than the partial meshes: measured +12 % (two) and +35 % (eight) with seam gap 3 voxels and closing 1.5
+    // voxels (which the phantom needs for genus 0: 1 voxel left 3-17 handles), +8.7 % and +30.9 % with the seam fill
+    // anchored at the static vertices (the default since 2026-12-23), against +0.5 % and +1.5 % of the stitch and union
+    // paths. The bound only catches a runaway fill; this path is the last resort.
     std::cout << "assemble " << name << " (mask surface only): " << r.surface.triangles.size() << " triangles, volume "
               << r.volume_mm3 << " vs partial sum " << r.partial_volume_sum_mm3 << ", " << r.wall_s << " s\n";
     CHECK(r.volume_mm3 > r.partial_volume_sum_mm3);
     CHECK(r.volume_mm3 < 1.45 * r.partial_volume_sum_mm3);
+    // Filled by contact bridges first (the default): the gaps between the contact patches only, not the creases
+    // beside them. Measured (2026-12-24): two -1.1 %, eight +0.45 % against the partial meshes plus their contact
+    // gap, with the dilation fill +6.5 % and +19.5 %.
+    const AssembleResult b =
+        assemble_organ(parts, name, {.try_stitch = false, .try_union = false, .voxel_mm = f.voxel_mm});
+    CHECK(b.path == AssemblePath::MaskSurface);
+    CHECK(check_surface(b.surface).ok());
+    const double reference = b.partial_volume_sum_mm3 + b.contact_gap.volume_mm3;
+    std::cout << "assemble " << name << " (mask surface only, contact bridges): " << b.surface.triangles.size()
+              << " triangles, volume " << b.volume_mm3 << " vs partial sum + gap " << reference << " ("
+              << 100 * (b.volume_mm3 - reference) / reference << " %; dilation fill "
+              << 100 * (r.volume_mm3 - reference) / reference << " %)\n";
+    CHECK(b.volume_mm3 < r.volume_mm3);
+    CHECK(std::abs(b.volume_mm3 - reference) < 0.02 * reference);
   }
 }
 
@@ -607,7 +624,7 @@ TEST_CASE("assemble: the union-mask cache gives the same surfaces and is taken o
   UnionMaskCache cache;
   const MaskSurfaceResult first = surface_from_union_mask(parts, o, &cache);
   CHECK(cache.reuses == 0);
-  REQUIRE(cache.entry);
+  REQUIRE(cache.entries.size() == 1);
   const MaskSurfaceResult again = surface_from_union_mask(parts, o, &cache);
   CHECK(cache.reuses == 1);
   for (const MaskSurfaceResult* r : {&first, &again}) {
@@ -621,6 +638,12 @@ TEST_CASE("assemble: the union-mask cache gives the same surfaces and is taken o
   const MaskSurfaceResult w = surface_from_union_mask(parts, wider, &cache);
   CHECK(cache.reuses == 1);
   CHECK(w.mask_voxels > plain.mask_voxels);
+  MaskSurfaceOptions bridged = o;  // the bridge fill instead of the dilation fill: another union mask
+  bridged.seam_fill = SeamFill::Bridges;
+  bridged.bridge_length_mm = 3.0 * f.voxel_mm;
+  const MaskSurfaceResult br = surface_from_union_mask(parts, bridged, &cache);
+  CHECK(cache.reuses == 1);
+  CHECK(br.mask_voxels < plain.mask_voxels);
   MaskSurfaceOptions one = o;
   one.closing_candidates_mm = {1.0 * f.voxel_mm};
   const MaskSurfaceResult a = surface_from_union_mask(parts, one, &cache);
@@ -727,4 +750,62 @@ TEST_CASE("assemble explore: union margins", "[.assemble_explore]") {
       }
     }
   }
+}
+
+TEST_CASE("assemble: contact bridges fill the gap between two facing contact patches and nothing beside it",
+          "[assemble]") {
+  // Two 4 mm cubes of 1 mm quads, A below B with a 1 mm gap (z 4 to 5); A's top and B's bottom vertices are static.
+  const auto part = [](const SurfaceMesh& s, double static_z) {
+    PartialMesh p{s.vertices_lps_mm, s.triangles, {}};
+    for (const Vec3& v : p.vertices_lps_mm) p.is_static.push_back(std::abs(v[2] - static_z) < 1e-9);
+    return p;
+  };
+  const std::vector<PartialMesh> parts = {part(test::box({0, 0, 0}, {4, 4, 4}, 4, "a"), 4.0),
+                                          part(test::box({0, 0, 5}, {4, 4, 9}, 4, "b"), 5.0)};
+  Grid grid;
+  grid.origin_mm = {-1, -1, -1};
+  grid.spacing_mm = {0.25, 0.25, 0.25};
+  grid.size = {25, 25, 45};
+  Mask mask(grid, 0);
+  const ContactBridgeResult r = add_contact_bridges(mask, parts, {.max_length_mm = 3.0});
+  CHECK(r.bridged_faces == 64);  // 32 static triangles on each side
+  CHECK(r.too_long == 0);
+  std::int64_t set = 0, inside = 0, outside_set = 0;
+  for (std::int64_t k = 0; k < grid.size[2]; ++k)
+    for (std::int64_t j = 0; j < grid.size[1]; ++j)
+      for (std::int64_t i = 0; i < grid.size[0]; ++i) {
+        const Vec3 x = grid.index_to_lps({double(i), double(j), double(k)});
+        const bool on = mask.voxels[static_cast<std::size_t>(i + grid.size[0] * (j + grid.size[1] * k))] != 0;
+        set += on;
+        // Strictly inside the gap: set. Beyond the gap lengthened by half a voxel at both ends (z 3.875 to 5.125),
+        // with a margin: never set.
+        const bool in_gap = x[0] > 0.01 && x[0] < 3.99 && x[1] > 0.01 && x[1] < 3.99 && x[2] > 4.01 && x[2] < 4.99;
+        const bool near_gap = x[0] > -0.01 && x[0] < 4.01 && x[1] > -0.01 && x[1] < 4.01 && x[2] > 3.86 && x[2] < 5.14;
+        if (in_gap) inside += on ? 0 : 1;
+        if (!near_gap) outside_set += on;
+      }
+  CHECK(inside == 0);       // no voxel of the gap left out
+  CHECK(outside_set == 0);  // none beside it
+  CHECK(set == r.added_voxels);
+  // The dilation fill (organ_mask), here 1.5 mm wide, also fills beside the gap, around the rims.
+  const OrganMaskResult d = organ_mask(
+      {{"", parts[0].vertices_lps_mm, parts[0].triangles}, {"", parts[1].vertices_lps_mm, parts[1].triangles}}, grid,
+      {.seam_gap_mm = 1.5});
+  const auto at = [&](const Mask& m, const Vec3& p) {
+    const Vec3 ijk = grid.lps_to_index(p);
+    return m.voxels[static_cast<std::size_t>(
+        std::lround(ijk[0]) + grid.size[0] * (std::lround(ijk[1]) + grid.size[1] * std::lround(ijk[2])))];
+  };
+  CHECK(at(d.mask, {4.5, 2.0, 4.5}) != 0);
+  CHECK(at(mask, {4.5, 2.0, 4.5}) == 0);
+  CHECK(at(mask, {2.0, 2.0, 4.5}) != 0);
+  // Bridges longer than max_length_mm are left out; bad options are refused.
+  Mask none(grid, 0);
+  const ContactBridgeResult s = add_contact_bridges(none, parts, {.max_length_mm = 0.5});
+  CHECK(s.bridged_faces == 0);
+  CHECK(s.too_long == 64);
+  CHECK(s.added_voxels == 0);
+  CHECK_THROWS_WITH(add_contact_bridges(none, parts, {.max_length_mm = 0.0}), Catch::Contains("max_length_mm"));
+  none.voxels.pop_back();
+  CHECK_THROWS_WITH(add_contact_bridges(none, parts, {.max_length_mm = 1.0}), Catch::Contains("do not fit its grid"));
 }
