@@ -47,7 +47,7 @@ ContactBridgeResult add_contact_bridges(Mask& mask, const std::vector<PartialMes
         continue;
       std::array<Vec3, 6> c;  // the face's corners lengthened back, then their closest points lengthened on
       bool ok = true;
-      for (int k = 0; k < 3 && ok; ++k) {
+      for (int k = 0; k < 3; ++k) {
         const Vec3& s = p.vertices_lps_mm[static_cast<std::size_t>(t[k])];
         const ClosestOnOther& q = closest[m][static_cast<std::size_t>(t[k])];
         if (q.distance_mm < 0.0 || q.distance_mm > options.max_length_mm) {

@@ -27,13 +27,14 @@ std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vect
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     const PartialMesh& p = meshes[m];
     if (p.is_static.size() != p.vertices_lps_mm.size())
-      throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + " has " + std::to_string(p.is_static.size()) +
-                         " static flags for " + std::to_string(p.vertices_lps_mm.size()) + " vertices");
+      throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + " has " +
+                         std::to_string(p.is_static.size()) + " static flags for " +
+                         std::to_string(p.vertices_lps_mm.size()) + " vertices");
     for (const Triangle& t : p.triangles)
       for (std::int32_t v : t)
         if (v < 0 || static_cast<std::size_t>(v) >= p.vertices_lps_mm.size())
-          throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + ": vertex index " + std::to_string(v) +
-                             " out of range");
+          throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + ": vertex index " +
+                             std::to_string(v) + " out of range");
   }
   std::vector<std::vector<ClosestOnOther>> out(meshes.size());
   for (std::size_t m = 0; m < meshes.size(); ++m) {

@@ -186,7 +186,7 @@ std::int64_t components(const Mask& m, int connectivity) {
 }
 
 //! The field whose 0.5 level is meshed: `mask` (taken) closed by closing_mm (d_in: its squared distance transform,
-//! when the caller has it) with cavities filled, then blurred; sets result.prescreen_genus and prescreen_voxels.
+//! when the caller has it) with cavities filled, then blurred; sets result.prescreen_genus.
 Volume closed_field(Mask mask, const MaskSurfaceOptions& o, double closing_mm, const Image<double>* d_in,
                     MaskSurfaceResult& result) {
   close_and_fill(mask, closing_mm, d_in);
@@ -195,7 +195,6 @@ Volume closed_field(Mask mask, const MaskSurfaceOptions& o, double closing_mm, c
   blur(field, o.blur_sigma_voxels);
   for (std::size_t i = 0; i < field.voxels.size(); ++i) mask.voxels[i] = field.voxels[i] >= 0.5f ? 1 : 0;
   result.prescreen_genus = voxel_genus(mask);
-  result.prescreen_voxels = std::count(mask.voxels.begin(), mask.voxels.end(), std::uint8_t{1});
   return field;
 }
 
@@ -392,18 +391,16 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     // The first fill whose closed field has no handle by the screen, else the one with the fewest (the first on ties).
     std::size_t best = 0;
     Volume best_field;
-    std::int64_t best_genus = 0, best_voxels = 0;
+    std::int64_t best_genus = 0;
     for (std::size_t f = 0; f < fills.size(); ++f) {
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
       Volume field = closed_field(m.om.mask, o, closings[c], &m.d_in, screen);
       if (f == 0 || screen.prescreen_genus < best_genus)
-        best = f, best_field = std::move(field), best_genus = screen.prescreen_genus,
-        best_voxels = screen.prescreen_voxels;
+        best = f, best_field = std::move(field), best_genus = screen.prescreen_genus;
       if (best_genus <= 0) break;
     }
     result.prescreen_genus = best_genus;
-    result.prescreen_voxels = best_voxels;
     result.closing_mm = closings[c];
     result.seam_fill = fills[best].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
     result.mask_voxels = masks[best]->om.union_voxels + masks[best]->om.seam_voxels;

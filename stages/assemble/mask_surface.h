@@ -46,7 +46,6 @@ struct MaskSurfaceResult {
   SurfaceMesh surface;           //!< closed, outward; the largest component
   std::int64_t mask_voxels = 0;  //!< inside the union (seams included)
   std::int64_t components_dropped = 0;
-  std::int64_t prescreen_voxels = 0;        //!< voxels of that closed, blurred mask at the 0.5 level
   SeamFill seam_fill = SeamFill::Dilation;  //!< the fill of the surface (Dilation or Bridges)
   std::int64_t prescreen_genus = -1;  //!< voxel_genus of the closed, blurred mask at the 0.5 level (-1: not computed)
   double closing_mm = 0.0;            //!< the closing radius of the surface (or of the last candidate screened)
