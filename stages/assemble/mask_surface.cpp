@@ -13,12 +13,14 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <numeric>
 
 #include "pipeline/errors.h"
+#include "pipeline/parallel.h"
 #include "pipeline/volume.h"
 #include "stages/assemble/contact_bridges.h"
 #include "stages/evaluate/metrics.h"
@@ -34,7 +36,9 @@ using Tr = CGAL::Mesh_triangulation_3<Domain, CGAL::Default, CGAL::Sequential_ta
 using C3t3 = CGAL::Mesh_complex_3_in_triangulation_3<Tr>;
 using Criteria = CGAL::Mesh_criteria_3<Tr>;
 
-//! Separable Gaussian blur in place (sigma in voxels, kernel to 3 sigma, clamped borders).
+//! Separable Gaussian blur in place (sigma in voxels, kernel to 3 sigma, clamped borders). Each voxel's sum runs over
+//! the kernel in one order, in double, whatever the axis or thread count; the strided axes are summed a whole row of
+//! i at a time (cache lines, not single floats), and the rows are shared among the workers.
 void blur(Volume& v, double sigma) {
   if (!(sigma > 0.0)) return;
   const int r = std::max(1, static_cast<int>(std::ceil(3.0 * sigma)));
@@ -43,72 +47,157 @@ void blur(Volume& v, double sigma) {
   const double total = std::accumulate(w.begin(), w.end(), 0.0);
   for (double& x : w) x /= total;
   const Index3 n = v.grid.size;
-  std::vector<float> line;
-  for (int axis = 0; axis < 3; ++axis) {
-    const std::int64_t len = n[axis];
-    line.resize(static_cast<std::size_t>(len));
-    const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
-    for (std::int64_t u = 0; u < n[a1]; ++u)
-      for (std::int64_t t = 0; t < n[a2]; ++t) {
-        auto idx = [&](std::int64_t s) {
-          std::array<std::int64_t, 3> ijk{};
-          ijk[axis] = s, ijk[a1] = u, ijk[a2] = t;
-          return v.linear(ijk[0], ijk[1], ijk[2]);
-        };
-        for (std::int64_t s = 0; s < len; ++s) line[static_cast<std::size_t>(s)] = v.voxels[idx(s)];
-        for (std::int64_t s = 0; s < len; ++s) {
+  const std::int64_t nx = n[0], ny = n[1], nz = n[2];
+  if (nx == 0 || ny == 0 || nz == 0) return;
+  float* data = v.voxels.data();
+  auto clamp = [](std::int64_t s, std::int64_t len) { return std::clamp<std::int64_t>(s, 0, len - 1); };
+  // Sums the lines src[clamp(s + d) * pitch + i], i < count, into dst[s * pitch + i] for s < len.
+  auto sum_lines = [&](const float* src, float* dst, std::int64_t len, std::int64_t pitch, std::int64_t count,
+                       std::vector<double>& acc) {
+    acc.resize(static_cast<std::size_t>(count));
+    for (std::int64_t s = 0; s < len; ++s) {
+      std::fill(acc.begin(), acc.end(), 0.0);
+      for (int d = -r; d <= r; ++d) {
+        const float* line = src + clamp(s + d, len) * pitch;
+        const double wd = w[d + r];
+        for (std::int64_t i = 0; i < count; ++i) acc[static_cast<std::size_t>(i)] += wd * line[i];
+      }
+      float* out = dst + s * pitch;
+      for (std::int64_t i = 0; i < count; ++i) out[i] = static_cast<float>(acc[static_cast<std::size_t>(i)]);
+    }
+  };
+  std::atomic<bool> stop{false};
+  // Along i: one row at a time, copied first.
+  const int t0 = resolve_threads(0, nz);
+  run_workers(t0, stop, [&](int t) {
+    std::vector<float> line(static_cast<std::size_t>(nx));
+    for (std::int64_t k = nz * t / t0; k < nz * (t + 1) / t0; ++k)
+      for (std::int64_t j = 0; j < ny; ++j) {
+        float* row = data + (k * ny + j) * nx;
+        std::copy(row, row + nx, line.begin());
+        for (std::int64_t s = 0; s < nx; ++s) {
           double acc = 0.0;
-          for (int d = -r; d <= r; ++d)
-            acc += w[d + r] * line[static_cast<std::size_t>(std::clamp<std::int64_t>(s + d, 0, len - 1))];
-          v.voxels[idx(s)] = static_cast<float>(acc);
+          for (int d = -r; d <= r; ++d) acc += w[d + r] * line[static_cast<std::size_t>(clamp(s + d, nx))];
+          row[s] = static_cast<float>(acc);
         }
       }
-  }
+  });
+  // Along j: each slice k copied, then summed row by row.
+  run_workers(t0, stop, [&](int t) {
+    std::vector<float> slice(static_cast<std::size_t>(nx * ny));
+    std::vector<double> acc;
+    for (std::int64_t k = nz * t / t0; k < nz * (t + 1) / t0; ++k) {
+      float* plane = data + k * ny * nx;
+      std::copy(plane, plane + nx * ny, slice.begin());
+      sum_lines(slice.data(), plane, ny, nx, nx, acc);
+    }
+  });
+  // Along k: each (i, k) plane at one j gathered, then summed row by row.
+  const int t2 = resolve_threads(0, ny);
+  run_workers(t2, stop, [&](int t) {
+    std::vector<float> plane(static_cast<std::size_t>(nx * nz)), out(plane.size());
+    std::vector<double> acc;
+    for (std::int64_t j = ny * t / t2; j < ny * (t + 1) / t2; ++j) {
+      for (std::int64_t k = 0; k < nz; ++k) std::copy_n(data + (k * ny + j) * nx, nx, plane.data() + k * nx);
+      sum_lines(plane.data(), out.data(), nz, nx, nx, acc);
+      for (std::int64_t k = 0; k < nz; ++k) std::copy_n(out.data() + k * nx, nx, data + (k * ny + j) * nx);
+    }
+  });
 }
 
-//! (i, j, k) of linear voxel index l on a grid of n voxels.
-std::array<std::int64_t, 3> index_of(std::size_t l, const Index3& n) {
-  const auto nx = static_cast<std::size_t>(n[0]), ny = static_cast<std::size_t>(n[1]);
-  return {static_cast<std::int64_t>(l % nx), static_cast<std::int64_t>((l / nx) % ny),
-          static_cast<std::int64_t>(l / (nx * ny))};
-}
+//! Flood fill by runs along i: marks in `seen` every voxel (i, j, k) with `member` true that is connected to a seed
+//! through member voxels, 6- or 26-connected. Each run is marked whole when found, and the stack holds runs, not
+//! voxels (the background of a closed organ mask is most of its grid).
+class RunFill {
+ public:
+  RunFill(const Index3& n, int connectivity, std::vector<std::uint8_t>& seen) : n_(n), seen_(seen) {
+    reach_ = connectivity == 26 ? 1 : 0;
+    for (std::int32_t dk = -1; dk <= 1; ++dk)
+      for (std::int32_t dj = -1; dj <= 1; ++dj)
+        if ((dj != 0 || dk != 0) && (connectivity == 26 || dj == 0 || dk == 0)) rows_.push_back({dj, dk});
+  }
+
+  //! Fills from voxel (i, j, k), if it is a member not yet seen; returns whether it was.
+  template <class Member>
+  bool fill(std::int64_t i, std::int64_t j, std::int64_t k, const Member& member) {
+    if (!push_run(i, j, k, member)) return false;
+    while (!stack_.empty()) {
+      const Run r = stack_.back();
+      stack_.pop_back();
+      for (const auto& [dj, dk] : rows_) {
+        const std::int64_t j2 = r.j + dj, k2 = r.k + dk;
+        if (j2 < 0 || k2 < 0 || j2 >= n_[1] || k2 >= n_[2]) continue;
+        const std::int64_t a = std::max<std::int64_t>(0, r.i0 - reach_),
+                           b = std::min<std::int64_t>(n_[0], r.i1 + reach_);
+        for (std::int64_t i2 = a; i2 < b; ++i2)
+          if (push_run(i2, j2, k2, member)) i2 = stack_.back().i1;  // the run just marked ends before i1
+      }
+    }
+    return true;
+  }
+
+ private:
+  struct Run {
+    std::int32_t j, k, i0, i1;  // voxels i0 .. i1 - 1 of row (j, k)
+  };
+
+  template <class Member>
+  bool push_run(std::int64_t i, std::int64_t j, std::int64_t k, const Member& member) {
+    const std::size_t row = static_cast<std::size_t>((k * n_[1] + j) * n_[0]);
+    if (seen_[row + i] || !member(row + i)) return false;
+    std::int64_t a = i, b = i + 1;
+    while (a > 0 && !seen_[row + a - 1] && member(row + a - 1)) --a;
+    while (b < n_[0] && !seen_[row + b] && member(row + b)) ++b;
+    std::fill(seen_.begin() + static_cast<std::ptrdiff_t>(row + a),
+              seen_.begin() + static_cast<std::ptrdiff_t>(row + b), std::uint8_t{1});
+    stack_.push_back({static_cast<std::int32_t>(j), static_cast<std::int32_t>(k), static_cast<std::int32_t>(a),
+                      static_cast<std::int32_t>(b)});
+    return true;
+  }
+
+  Index3 n_;
+  std::vector<std::uint8_t>& seen_;
+  std::int64_t reach_ = 0;
+  std::vector<std::pair<std::int32_t, std::int32_t>> rows_;
+  std::vector<Run> stack_;
+};
+
+//! Working memory of close_and_fill, kept between the closings of one grid: a fresh 8-byte-per-voxel transform per
+//! closing would be paged in anew each time (MR 03's left kidney, 27 M voxels: a tenth of the stage's time).
+struct ClosingScratch {
+  Mask outside;
+  Image<double> d_out;
+  std::vector<std::uint8_t> reached;
+};
 
 //! Morphological closing by a ball of radius r_mm (exact distance transforms), then every background voxel that the
 //! grid border cannot reach through 6-connected background is filled (cavities). Removes the thin tunnels and voids
 //! that unstitched contact seams leave, which would otherwise become handles of the surface.
-void close_and_fill(Mask& m, double r_mm, const Image<double>* d_in_given = nullptr) {
+void close_and_fill(Mask& m, double r_mm, const Image<double>* d_in_given, ClosingScratch& scratch) {
   const double r2 = r_mm * r_mm;
   if (r_mm > 0.0) {
     Image<double> d_in_own;
     if (!d_in_given) d_in_own = squared_distance_transform_mm2(m);
     const Image<double>& d_in = d_in_given ? *d_in_given : d_in_own;
-    Mask outside(m.grid, 0);  // the complement of the dilation
+    Mask& outside = scratch.outside;  // the complement of the dilation
+    outside.grid = m.grid;
+    outside.voxels.resize(m.voxels.size());
     for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = d_in.voxels[i] <= r2 ? 0 : 1;
-    const Image<double> d_out = squared_distance_transform_mm2(outside);
-    for (std::size_t i = 0; i < m.voxels.size(); ++i) m.voxels[i] = d_out.voxels[i] > r2 ? 1 : 0;
+    squared_distance_transform_mm2(outside, scratch.d_out);
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) m.voxels[i] = scratch.d_out.voxels[i] > r2 ? 1 : 0;
   }
+  // Background reached from the grid border through 6-connected background.
   const Index3 n = m.grid.size;
-  std::vector<std::uint8_t> reached(m.voxels.size(), 0);
-  std::vector<std::size_t> stack;
-  auto push = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
-    const std::size_t l = m.linear(i, j, k);
-    if (!m.voxels[l] && !reached[l]) reached[l] = 1, stack.push_back(l);
-  };
+  std::vector<std::uint8_t>& reached = scratch.reached;
+  reached.assign(m.voxels.size(), 0);
+  RunFill fill(n, 6, reached);
+  const auto background = [&](std::size_t l) { return m.voxels[l] == 0; };
   for (std::int64_t k = 0; k < n[2]; ++k)
-    for (std::int64_t j = 0; j < n[1]; ++j)
-      for (std::int64_t i = 0; i < n[0]; ++i)
-        if (i == 0 || j == 0 || k == 0 || i == n[0] - 1 || j == n[1] - 1 || k == n[2] - 1) push(i, j, k);
-  while (!stack.empty()) {
-    const std::size_t l = stack.back();
-    stack.pop_back();
-    const auto [i, j, k] = index_of(l, n);
-    if (i > 0) push(i - 1, j, k);
-    if (i + 1 < n[0]) push(i + 1, j, k);
-    if (j > 0) push(i, j - 1, k);
-    if (j + 1 < n[1]) push(i, j + 1, k);
-    if (k > 0) push(i, j, k - 1);
-    if (k + 1 < n[2]) push(i, j, k + 1);
-  }
+    for (std::int64_t j = 0; j < n[1]; ++j) {
+      const bool border_row = j == 0 || k == 0 || j == n[1] - 1 || k == n[2] - 1;
+      for (std::int64_t i = 0; i < n[0]; i = (border_row || i == n[0] - 1) ? i + 1 : n[0] - 1)
+        fill.fill(i, j, k, background);
+    }
   for (std::size_t l = 0; l < m.voxels.size(); ++l)
     if (!reached[l]) m.voxels[l] = 1;
 }
@@ -160,36 +249,20 @@ std::int64_t keep_largest_component(SurfaceMesh& m) {
 std::int64_t components(const Mask& m, int connectivity) {
   const Index3 n = m.grid.size;
   std::vector<std::uint8_t> seen(m.voxels.size(), 0);
-  std::vector<std::size_t> stack;
+  RunFill fill(n, connectivity, seen);
+  const auto foreground = [&](std::size_t l) { return m.voxels[l] != 0; };
   std::int64_t count = 0;
-  for (std::size_t start = 0; start < m.voxels.size(); ++start) {
-    if (!m.voxels[start] || seen[start]) continue;
-    ++count;
-    seen[start] = 1;
-    stack.push_back(start);
-    while (!stack.empty()) {
-      const std::size_t l = stack.back();
-      stack.pop_back();
-      const auto [i, j, k] = index_of(l, n);
-      for (std::int64_t dk = -1; dk <= 1; ++dk)
-        for (std::int64_t dj = -1; dj <= 1; ++dj)
-          for (std::int64_t di = -1; di <= 1; ++di) {
-            if (connectivity == 6 && std::abs(di) + std::abs(dj) + std::abs(dk) != 1) continue;
-            const std::int64_t a = i + di, b = j + dj, c = k + dk;
-            if (a < 0 || b < 0 || c < 0 || a >= n[0] || b >= n[1] || c >= n[2]) continue;
-            const std::size_t q = m.linear(a, b, c);
-            if (m.voxels[q] && !seen[q]) seen[q] = 1, stack.push_back(q);
-          }
-    }
-  }
+  for (std::int64_t k = 0; k < n[2]; ++k)
+    for (std::int64_t j = 0; j < n[1]; ++j)
+      for (std::int64_t i = 0; i < n[0]; ++i) count += fill.fill(i, j, k, foreground);
   return count;
 }
 
 //! The field whose 0.5 level is meshed: `mask` (taken) closed by closing_mm (d_in: its squared distance transform,
 //! when the caller has it) with cavities filled, then blurred; sets result.prescreen_genus.
 Volume closed_field(Mask mask, const MaskSurfaceOptions& o, double closing_mm, const Image<double>* d_in,
-                    MaskSurfaceResult& result) {
-  close_and_fill(mask, closing_mm, d_in);
+                    ClosingScratch& scratch, MaskSurfaceResult& result) {
+  close_and_fill(mask, closing_mm, d_in, scratch);
   Volume field(mask.grid, 0.0f);
   for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = mask.voxels[i] ? 1.0f : 0.0f;
   blur(field, o.blur_sigma_voxels);
@@ -269,22 +342,45 @@ std::int64_t voxel_genus(const Mask& m, int connectivity) {
   }
   // Lattice point (i, j, k) is the corner shared by voxels i-1..i, j-1..j, k-1..k; an edge along axis a starting at
   // a lattice point is shared by the 4 voxels around it; a face normal to axis a by the 2 voxels on either side.
-  std::int64_t v = 0, e = 0, f = 0, c = 0;
-  for (std::int64_t k = 0; k <= n[2]; ++k)
-    for (std::int64_t j = 0; j <= n[1]; ++j)
-      for (std::int64_t i = 0; i <= n[0]; ++i) {
-        const bool s000 = at(i, j, k), s100 = at(i - 1, j, k), s010 = at(i, j - 1, k), s110 = at(i - 1, j - 1, k);
-        const bool s001 = at(i, j, k - 1), s101 = at(i - 1, j, k - 1), s011 = at(i, j - 1, k - 1),
-                   s111 = at(i - 1, j - 1, k - 1);
-        c += s000;
-        v += s000 || s100 || s010 || s110 || s001 || s101 || s011 || s111;
-        e += s000 || s010 || s001 || s011;  // edge along i from (i, j, k): voxels (i, j-1..j, k-1..k)
-        e += s000 || s100 || s001 || s101;  // along j: voxels (i-1..i, j, k-1..k)
-        e += s000 || s100 || s010 || s110;  // along k: voxels (i-1..i, j-1..j, k)
-        f += s000 || s100;                  // normal i at (i, j+1/2, k+1/2)
-        f += s000 || s010;                  // normal j
-        f += s000 || s001;                  // normal k
+  // Each lattice row (j, k) reads the four voxel rows around it, copied with a zero voxel at either end; the workers
+  // take slabs of k and their integer counts are summed.
+  const std::int64_t nx = n[0];
+  const int threads = resolve_threads(0, n[2] + 1);
+  std::vector<std::array<std::int64_t, 4>> counts(static_cast<std::size_t>(threads), {0, 0, 0, 0});
+  std::atomic<bool> stop{false};
+  run_workers(threads, stop, [&](int t) {
+    std::int64_t v = 0, e = 0, f = 0, c = 0;
+    std::vector<std::uint8_t> rows(static_cast<std::size_t>(4 * (nx + 2)), 0);
+    std::uint8_t* r00 = rows.data() + 1;  // voxel row (j, k), then (j - 1, k), (j, k - 1), (j - 1, k - 1)
+    std::uint8_t* r10 = r00 + (nx + 2);
+    std::uint8_t* r01 = r10 + (nx + 2);
+    std::uint8_t* r11 = r01 + (nx + 2);
+    auto load = [&](std::uint8_t* row, std::int64_t j, std::int64_t k) {
+      if (j < 0 || k < 0 || j >= n[1] || k >= n[2])
+        std::fill(row, row + nx, std::uint8_t{0});
+      else
+        for (std::int64_t i = 0; i < nx; ++i) row[i] = m.voxels[m.linear(i, j, k)] != 0;
+    };
+    for (std::int64_t k = (n[2] + 1) * t / threads; k < (n[2] + 1) * (t + 1) / threads; ++k)
+      for (std::int64_t j = 0; j <= n[1]; ++j) {
+        load(r00, j, k), load(r10, j - 1, k), load(r01, j, k - 1), load(r11, j - 1, k - 1);
+        for (std::int64_t i = 0; i <= nx; ++i) {
+          const bool s000 = r00[i], s100 = r00[i - 1], s010 = r10[i], s110 = r10[i - 1];
+          const bool s001 = r01[i], s101 = r01[i - 1], s011 = r11[i], s111 = r11[i - 1];
+          c += s000;
+          v += s000 || s100 || s010 || s110 || s001 || s101 || s011 || s111;
+          e += s000 || s010 || s001 || s011;  // edge along i from (i, j, k): voxels (i, j-1..j, k-1..k)
+          e += s000 || s100 || s001 || s101;  // along j: voxels (i-1..i, j, k-1..k)
+          e += s000 || s100 || s010 || s110;  // along k: voxels (i-1..i, j-1..j, k)
+          f += s000 || s100;                  // normal i at (i, j+1/2, k+1/2)
+          f += s000 || s010;                  // normal j
+          f += s000 || s001;                  // normal k
+        }
       }
+    counts[static_cast<std::size_t>(t)] = {v, e, f, c};
+  });
+  std::int64_t v = 0, e = 0, f = 0, c = 0;
+  for (const auto& q : counts) v += q[0], e += q[1], f += q[2], c += q[3];
   return components(m, 26) - (v - e + f - c);
 }
 
@@ -377,8 +473,10 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   };
   // Computed when first needed: with BridgesFirst the dilation fill only when the bridges leave handles.
   std::vector<std::shared_ptr<const UnionMaskCache::Entry>> masks(fills.size());
+  ClosingScratch scratch;
   auto mask_of = [&](std::size_t f) -> const UnionMaskCache::Entry& {
     if (!masks[f]) {
+      scratch = ClosingScratch{};  // not held while a union mask (a distance transform per mesh) is built
       masks[f] = union_mask(fills[f]);
       if (masks[f]->om.union_voxels + masks[f]->om.seam_voxels == 0)
         throw TopologyError("surface_from_union_mask: the union mask is empty");
@@ -395,7 +493,7 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     for (std::size_t f = 0; f < fills.size(); ++f) {
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
-      Volume field = closed_field(m.om.mask, o, closings[c], &m.d_in, screen);
+      Volume field = closed_field(m.om.mask, o, closings[c], &m.d_in, scratch, screen);
       if (f == 0 || screen.prescreen_genus < best_genus)
         best = f, best_field = std::move(field), best_genus = screen.prescreen_genus;
       if (best_genus <= 0) break;
@@ -408,6 +506,7 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
       result.screened_out.emplace_back(closings[c], result.prescreen_genus);
       continue;
     }
+    scratch = ClosingScratch{};  // not held while meshing
     mesh_field(best_field, o, lo, hi, margin, result);
     break;
   }
@@ -434,7 +533,8 @@ MaskSurfaceResult surface_of_mask(Mask mask, const MaskSurfaceOptions& o) {
         }
   if (result.mask_voxels == 0) throw TopologyError("surface_of_mask: the mask is empty");
   const double s_max = std::max({g.spacing_mm[0], g.spacing_mm[1], g.spacing_mm[2]});
-  const Volume field = closed_field(std::move(mask), o, o.closing_mm, nullptr, result);
+  ClosingScratch scratch;
+  const Volume field = closed_field(std::move(mask), o, o.closing_mm, nullptr, scratch, result);
   result.closing_mm = o.closing_mm;
   mesh_field(field, o, lo, hi, 3.0 * s_max + 3.0 * o.blur_sigma_voxels * s_max + o.closing_mm, result);
   return result;

@@ -252,13 +252,18 @@ Mask surface_voxels(const Mask& mask, int label) {
   return out;
 }
 
-Image<double> squared_distance_transform_mm2(const Mask& sites, int threads) {
+void squared_distance_transform_mm2(const Mask& sites, Image<double>& out, int threads) {
   check_mask(sites, "squared_distance_transform_mm2", "sites");
   check_threads(threads, "squared_distance_transform_mm2");
-  Image<double> out(sites.grid, kInf);
-  for (std::size_t v = 0; v < sites.voxels.size(); ++v)
-    if (sites.voxels[v]) out.voxels[v] = 0.0;
+  out.grid = sites.grid;
+  out.voxels.resize(sites.voxels.size());
+  for (std::size_t v = 0; v < sites.voxels.size(); ++v) out.voxels[v] = sites.voxels[v] ? 0.0 : kInf;
   transform_box(out.voxels, sites.grid.size, sites.grid.spacing_mm, threads);
+}
+
+Image<double> squared_distance_transform_mm2(const Mask& sites, int threads) {
+  Image<double> out;
+  squared_distance_transform_mm2(sites, out, threads);
   return out;
 }
 

@@ -64,4 +64,8 @@ Mask surface_voxels(const Mask& mask, int label = 0);
 //! \throw psm::InvalidInput for a voxel count that does not match the grid or threads < 0.
 Image<double> squared_distance_transform_mm2(const Mask& sites, int threads = 0);
 
+//! The same transform into `out`, whose storage is reused: repeated transforms on one grid allocate (and page in) no
+//! new memory.
+void squared_distance_transform_mm2(const Mask& sites, Image<double>& out, int threads = 0);
+
 }  // namespace psm

@@ -702,6 +702,86 @@ TEST_CASE("assemble: voxel_genus counts the handles of closed voxel sets", "[ass
   CHECK_THROWS_AS(voxel_genus(two, 18), InvalidInput);
 }
 
+TEST_CASE("assemble: voxel_genus agrees with a voxel-by-voxel count on random masks", "[assemble]") {
+  // The reference: the cubical complex's Euler characteristic and the components, each voxel looked up with bounds
+  // checks, components by a plain voxel flood fill. voxel_genus reads padded rows in slabs of k and fills by runs.
+  auto reference = [](const Mask& m, int connectivity) {
+    const Index3 n = m.grid.size;
+    auto at = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+      return i >= 0 && j >= 0 && k >= 0 && i < n[0] && j < n[1] && k < n[2] && m.at(i, j, k) != 0;
+    };
+    std::int64_t chi = 0;
+    if (connectivity == 26) {
+      for (std::int64_t k = 0; k <= n[2]; ++k)
+        for (std::int64_t j = 0; j <= n[1]; ++j)
+          for (std::int64_t i = 0; i <= n[0]; ++i) {
+            bool any = false;
+            for (int c = 0; c < 8; ++c) any = any || at(i - (c & 1), j - ((c >> 1) & 1), k - (c >> 2));
+            chi -= at(i, j, k);                                                               // cube
+            chi += any;                                                                       // lattice vertex
+            chi -= at(i, j, k) || at(i, j - 1, k) || at(i, j, k - 1) || at(i, j - 1, k - 1);  // edges
+            chi -= at(i, j, k) || at(i - 1, j, k) || at(i, j, k - 1) || at(i - 1, j, k - 1);
+            chi -= at(i, j, k) || at(i - 1, j, k) || at(i, j - 1, k) || at(i - 1, j - 1, k);
+            chi += (at(i, j, k) || at(i - 1, j, k)) + (at(i, j, k) || at(i, j - 1, k)) +
+                   (at(i, j, k) || at(i, j, k - 1));  // faces
+          }
+    } else {
+      // A cell per set of 1, 2, 4 or 8 set voxels spanning a unit box along the axes in `axes` (bit a: axis a).
+      for (int axes = 0; axes < 8; ++axes) {
+        const int dim = (axes & 1) + ((axes >> 1) & 1) + (axes >> 2);
+        for (std::int64_t k = 0; k < n[2]; ++k)
+          for (std::int64_t j = 0; j < n[1]; ++j)
+            for (std::int64_t i = 0; i < n[0]; ++i) {
+              bool all = true;
+              for (int c = 0; c < 8; ++c)
+                if ((c & ~axes) == 0) all = all && at(i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2));
+              chi += all ? (dim % 2 == 0 ? 1 : -1) : 0;
+            }
+      }
+    }
+    std::vector<std::uint8_t> seen(m.voxels.size(), 0);
+    std::int64_t components = 0;
+    for (std::int64_t k0 = 0; k0 < n[2]; ++k0)
+      for (std::int64_t j0 = 0; j0 < n[1]; ++j0)
+        for (std::int64_t i0 = 0; i0 < n[0]; ++i0) {
+          if (!at(i0, j0, k0) || seen[m.linear(i0, j0, k0)]) continue;
+          ++components;
+          std::vector<Index3> stack{{i0, j0, k0}};
+          seen[m.linear(i0, j0, k0)] = 1;
+          while (!stack.empty()) {
+            const Index3 c = stack.back();
+            stack.pop_back();
+            for (int d = 0; d < 27; ++d) {
+              const std::int64_t di = d % 3 - 1, dj = (d / 3) % 3 - 1, dk = d / 9 - 1;
+              if (connectivity == 6 && std::abs(di) + std::abs(dj) + std::abs(dk) != 1) continue;
+              const std::int64_t a = c[0] + di, b = c[1] + dj, e = c[2] + dk;
+              if (at(a, b, e) && !seen[m.linear(a, b, e)]) seen[m.linear(a, b, e)] = 1, stack.push_back({a, b, e});
+            }
+          }
+        }
+    return components - chi;
+  };
+  std::mt19937 rng(7);
+  int with_handles = 0, with_cavities = 0;
+  for (const Index3 size : {Index3{13, 7, 5}, Index3{1, 9, 4}, Index3{6, 1, 1}, Index3{17, 11, 3}, Index3{9, 9, 9}})
+    for (const double density : {0.15, 0.45, 0.7, 0.9}) {
+      Grid g;
+      g.size = size;
+      Mask m(g, 0);
+      std::bernoulli_distribution set(density);
+      for (auto& v : m.voxels) v = set(rng) ? 1 : 0;
+      for (const int connectivity : {6, 26}) {
+        INFO(size[0] << "x" << size[1] << "x" << size[2] << " density " << density << " connectivity " << connectivity);
+        const std::int64_t expected = reference(m, connectivity);
+        CHECK(voxel_genus(m, connectivity) == expected);
+        with_handles += expected > 0;
+        with_cavities += expected < 0;
+      }
+    }
+  CHECK(with_handles > 5);  // the masks do exercise handles and cavities, not only genus 0
+  CHECK(with_cavities > 1);
+}
+
 TEST_CASE("assemble: every path disabled throws a TopologyError with the reasons", "[assemble]") {
   const test::ContactFixture& f = test::contact_fixture("two");
   const std::vector<PartialMesh> parts = partial_meshes_of(f.deformed, 0);
