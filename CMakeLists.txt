@@ -51,13 +51,15 @@ find_library(TETGEN_LIBRARY tet REQUIRED)
 # CGAL 5.5 is header-only (exact predicates for the intersection guard and the tests' independent checks).
 find_package(CGAL 5.5 REQUIRED)
 
-# The git commit is part of every incremental-run key (pipeline/run_cache.h): another build never reuses a result.
-execute_process(COMMAND git describe --always --dirty --abbrev=12 WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
-                OUTPUT_VARIABLE PSMESH_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT PSMESH_GIT_DESCRIBE)
-  set(PSMESH_GIT_DESCRIBE "unknown")
-endif()
 configure_file(pipeline/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/psmesh/version.h @ONLY)
+# The git commit is part of every incremental-run key (pipeline/run_cache.cpp), read at every build (a commit after
+# the last configure counts); a tree with uncommitted changes adds the build's own file hash, so that no other build
+# reuses a result.
+set(PSMESH_GIT_DESCRIBE_HEADER ${CMAKE_CURRENT_BINARY_DIR}/generated/psmesh/git_describe.h)
+add_custom_target(psmesh_git_describe
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_CURRENT_SOURCE_DIR} -DOUT=${PSMESH_GIT_DESCRIBE_HEADER}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/git_describe.cmake
+  BYPRODUCTS ${PSMESH_GIT_DESCRIBE_HEADER} VERBATIM)
 
 # psmesh_itk: the only translation units that see ITK headers. ITK 5.2 bundles its own Eigen, which cannot share a
 # translation unit with the system Eigen 3.4, so these files convert ITK images to psm::Volume and nothing else does.
@@ -109,6 +111,9 @@ foreach(_src IN LISTS _psmesh_lib_sources)
   endif()
 endforeach()
 set_target_properties(psmesh_lib PROPERTIES UNITY_BUILD ${PSMESH_UNITY_BUILD} UNITY_BUILD_MODE GROUP)
+# The only file that reads the git describe: alone, so that a commit recompiles it and nothing else.
+set_source_files_properties(pipeline/run_cache.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+add_dependencies(psmesh_lib psmesh_git_describe)
 
 # The CLI's commands (also linked by the tests, which call them directly) and the executable.
 add_library(psmesh_cli_commands STATIC pipeline/cli/commands.cpp pipeline/cli/slicer_module.cpp pipeline/cli/batch.cpp

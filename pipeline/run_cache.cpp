@@ -1,10 +1,13 @@
 #include "pipeline/run_cache.h"
 
+#include <dlfcn.h>
+
 #include <fstream>
 
 #include "pipeline/errors.h"
 #include "pipeline/sys_error.h"
 #include "pipeline/sha256.h"
+#include "psmesh/git_describe.h"
 #include "psmesh/version.h"
 
 namespace psm {
@@ -13,6 +16,28 @@ namespace {
 
 constexpr int kCacheFormat = 1;
 
+//! The build in a key: the git describe, and where the tree had uncommitted changes ("-dirty", or no git at all) also
+//! the SHA-256 of the file holding this code (the executable, or the C++ API's shared library): two builds of
+//! different uncommitted trees share the describe. Hashed once per process (a 9 MB executable: tens of ms).
+const std::string& build_identity() {
+  static const std::string id = [] {
+    const std::string describe = PSMESH_GIT_DESCRIBE;
+    const bool dirty = describe == "unknown" || (describe.size() >= 6 && describe.ends_with("-dirty"));
+    if (!dirty) return describe;
+    std::filesystem::path file = "/proc/self/exe";
+    Dl_info info{};
+    if (dladdr(reinterpret_cast<const void*>(&build_identity), &info) != 0 && info.dli_fname != nullptr &&
+        info.dli_fname[0] == '/')
+      file = info.dli_fname;
+    try {
+      return describe + "+" + sha256_file(file);
+    } catch (const std::exception&) {
+      return describe + "+unhashed";  // no file to hash: the describe alone, as before
+    }
+  }();
+  return id;
+}
+
 }  // namespace
 
 std::vector<std::string> stage_keys(const Config& config, const PipelineInputs& pipeline_inputs,
@@ -20,7 +45,7 @@ std::vector<std::string> stage_keys(const Config& config, const PipelineInputs& 
   nlohmann::json in = nlohmann::json::array();
   for (const InputRecord& r : inputs) in.push_back({r.role, r.path, r.sha256});
   const nlohmann::json first = {{"psmesh", PSMESH_VERSION},
-                                {"commit", PSMESH_GIT_DESCRIBE},
+                                {"commit", build_identity()},
                                 {"inputs", in},
                                 {"seed_args", pipeline_inputs.seed_args},
                                 {"seed_arg_frame", pipeline_inputs.seed_arg_frame == Frame::RAS ? "RAS" : "LPS"},
