@@ -5,8 +5,8 @@
 #include <fstream>
 
 #include "pipeline/errors.h"
-#include "pipeline/sys_error.h"
 #include "pipeline/sha256.h"
+#include "pipeline/sys_error.h"
 #include "psmesh/git_describe.h"
 #include "psmesh/version.h"
 

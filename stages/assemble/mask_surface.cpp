@@ -162,13 +162,20 @@ class RunFill {
   std::vector<Run> stack_;
 };
 
-//! Working memory of close_and_fill, kept between the closings of one grid: a fresh 8-byte-per-voxel transform per
+}  // namespace
+
+//! Working memory of the closed fields, kept between the closings of one grid: a fresh 8-byte-per-voxel transform per
 //! closing would be paged in anew each time (MR 03's left kidney, 27 M voxels: a tenth of the stage's time).
-struct ClosingScratch {
-  Mask outside;
+struct UnionMaskCache::Scratch {
+  Mask mask, outside;
   Image<double> d_out;
-  std::vector<std::uint8_t> reached;
+  std::vector<std::uint8_t> reached, seen;
+  Volume field, best_field;
 };
+
+namespace {
+
+using ClosingScratch = UnionMaskCache::Scratch;
 
 //! Morphological closing by a ball of radius r_mm (exact distance transforms), then every background voxel that the
 //! grid border cannot reach through 6-connected background is filled (cavities). Removes the thin tunnels and voids
@@ -245,10 +252,10 @@ std::int64_t keep_largest_component(SurfaceMesh& m) {
   return std::max<std::int64_t>(0, roots - 1);
 }
 
-//! Number of 6- or 26-connected components of the foreground of `m`.
-std::int64_t components(const Mask& m, int connectivity) {
+//! Number of 6- or 26-connected components of the foreground of `m` (`seen`: working memory).
+std::int64_t components(const Mask& m, int connectivity, std::vector<std::uint8_t>& seen) {
   const Index3 n = m.grid.size;
-  std::vector<std::uint8_t> seen(m.voxels.size(), 0);
+  seen.assign(m.voxels.size(), 0);
   RunFill fill(n, connectivity, seen);
   const auto foreground = [&](std::size_t l) { return m.voxels[l] != 0; };
   std::int64_t count = 0;
@@ -260,15 +267,68 @@ std::int64_t components(const Mask& m, int connectivity) {
 
 //! The field whose 0.5 level is meshed: `mask` (taken) closed by closing_mm (d_in: its squared distance transform,
 //! when the caller has it) with cavities filled, then blurred; sets result.prescreen_genus.
-Volume closed_field(Mask mask, const MaskSurfaceOptions& o, double closing_mm, const Image<double>* d_in,
-                    ClosingScratch& scratch, MaskSurfaceResult& result) {
+//! voxel_genus with 26-connectivity (`seen`: working memory of the component count).
+std::int64_t genus_26(const Mask& m, std::vector<std::uint8_t>& seen) {
+  const Index3 n = m.grid.size;
+  // Lattice point (i, j, k) is the corner shared by voxels i-1..i, j-1..j, k-1..k; an edge along axis a starting at
+  // a lattice point is shared by the 4 voxels around it; a face normal to axis a by the 2 voxels on either side.
+  // Each lattice row (j, k) reads the four voxel rows around it, copied with a zero voxel at either end; the workers
+  // take slabs of k and their integer counts are summed.
+  const std::int64_t nx = n[0];
+  const int threads = resolve_threads(0, n[2] + 1);
+  std::vector<std::array<std::int64_t, 4>> counts(static_cast<std::size_t>(threads), {0, 0, 0, 0});
+  std::atomic<bool> stop{false};
+  run_workers(threads, stop, [&](int t) {
+    std::int64_t v = 0, e = 0, f = 0, c = 0;
+    std::vector<std::uint8_t> rows(static_cast<std::size_t>(4 * (nx + 2)), 0);
+    std::uint8_t* r00 = rows.data() + 1;  // voxel row (j, k), then (j - 1, k), (j, k - 1), (j - 1, k - 1)
+    std::uint8_t* r10 = r00 + (nx + 2);
+    std::uint8_t* r01 = r10 + (nx + 2);
+    std::uint8_t* r11 = r01 + (nx + 2);
+    auto load = [&](std::uint8_t* row, std::int64_t j, std::int64_t k) {
+      if (j < 0 || k < 0 || j >= n[1] || k >= n[2])
+        std::fill(row, row + nx, std::uint8_t{0});
+      else
+        for (std::int64_t i = 0; i < nx; ++i) row[i] = m.voxels[m.linear(i, j, k)] != 0;
+    };
+    for (std::int64_t k = (n[2] + 1) * t / threads; k < (n[2] + 1) * (t + 1) / threads; ++k)
+      for (std::int64_t j = 0; j <= n[1]; ++j) {
+        load(r00, j, k), load(r10, j - 1, k), load(r01, j, k - 1), load(r11, j - 1, k - 1);
+        for (std::int64_t i = 0; i <= nx; ++i) {
+          const bool s000 = r00[i], s100 = r00[i - 1], s010 = r10[i], s110 = r10[i - 1];
+          const bool s001 = r01[i], s101 = r01[i - 1], s011 = r11[i], s111 = r11[i - 1];
+          c += s000;
+          v += s000 || s100 || s010 || s110 || s001 || s101 || s011 || s111;
+          e += s000 || s010 || s001 || s011;  // edge along i from (i, j, k): voxels (i, j-1..j, k-1..k)
+          e += s000 || s100 || s001 || s101;  // along j: voxels (i-1..i, j, k-1..k)
+          e += s000 || s100 || s010 || s110;  // along k: voxels (i-1..i, j-1..j, k)
+          f += s000 || s100;                  // normal i at (i, j+1/2, k+1/2)
+          f += s000 || s010;                  // normal j
+          f += s000 || s001;                  // normal k
+        }
+      }
+    counts[static_cast<std::size_t>(t)] = {v, e, f, c};
+  });
+  std::int64_t v = 0, e = 0, f = 0, c = 0;
+  for (const auto& q : counts) v += q[0], e += q[1], f += q[2], c += q[3];
+  return components(m, 26, seen) - (v - e + f - c);
+}
+
+//! The field whose 0.5 level is meshed, into `field` (its storage reused): `in` closed by closing_mm (d_in: its
+//! squared distance transform, when the caller has it) with cavities filled, then blurred; sets
+//! result.prescreen_genus.
+void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm, const Image<double>* d_in,
+                  ClosingScratch& scratch, Volume& field, MaskSurfaceResult& result) {
+  Mask& mask = scratch.mask;
+  mask.grid = in.grid;
+  mask.voxels.assign(in.voxels.begin(), in.voxels.end());
   close_and_fill(mask, closing_mm, d_in, scratch);
-  Volume field(mask.grid, 0.0f);
+  field.grid = mask.grid;
+  field.voxels.resize(mask.voxels.size());
   for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = mask.voxels[i] ? 1.0f : 0.0f;
   blur(field, o.blur_sigma_voxels);
   for (std::size_t i = 0; i < field.voxels.size(); ++i) mask.voxels[i] = field.voxels[i] >= 0.5f ? 1 : 0;
-  result.prescreen_genus = voxel_genus(mask);
-  return field;
+  result.prescreen_genus = genus_26(mask, scratch.seen);
 }
 
 //! Meshes the 0.5 level of `field` inside the sphere around [lo, hi] (LPS mm) grown by `margin`; fills result.surface
@@ -317,71 +377,29 @@ void mesh_field(const Volume& field, const MaskSurfaceOptions& o, const Vec3& lo
 std::int64_t voxel_genus(const Mask& m, int connectivity) {
   if (connectivity != 6 && connectivity != 26)
     throw InvalidInput("voxel_genus: connectivity must be 6 or 26, got " + std::to_string(connectivity));
+  std::vector<std::uint8_t> seen;
+  if (connectivity == 26) return genus_26(m, seen);
   const Index3 n = m.grid.size;
   auto at = [&](std::int64_t i, std::int64_t j, std::int64_t k) -> bool {
     if (i < 0 || j < 0 || k < 0 || i >= n[0] || j >= n[1] || k >= n[2]) return false;
     return m.voxels[m.linear(i, j, k)] != 0;
   };
-  if (connectivity == 6) {
-    // The complex with a vertex per voxel, an edge per face-adjacent pair, a square per 2x2 block in one plane and
-    // a cube per 2x2x2 block, all of whose voxels are set.
-    std::int64_t v = 0, e = 0, f = 0, c = 0;
-    for (std::int64_t k = 0; k < n[2]; ++k)
-      for (std::int64_t j = 0; j < n[1]; ++j)
-        for (std::int64_t i = 0; i < n[0]; ++i) {
-          if (!at(i, j, k)) continue;
-          const bool x = at(i + 1, j, k), y = at(i, j + 1, k), z = at(i, j, k + 1);
-          const bool xy = x && y && at(i + 1, j + 1, k), xz = x && z && at(i + 1, j, k + 1),
-                     yz = y && z && at(i, j + 1, k + 1);
-          v += 1;
-          e += x + y + z;
-          f += xy + xz + yz;
-          c += xy && xz && yz && at(i + 1, j + 1, k + 1);
-        }
-    return components(m, 6) - (v - e + f - c);
-  }
-  // Lattice point (i, j, k) is the corner shared by voxels i-1..i, j-1..j, k-1..k; an edge along axis a starting at
-  // a lattice point is shared by the 4 voxels around it; a face normal to axis a by the 2 voxels on either side.
-  // Each lattice row (j, k) reads the four voxel rows around it, copied with a zero voxel at either end; the workers
-  // take slabs of k and their integer counts are summed.
-  const std::int64_t nx = n[0];
-  const int threads = resolve_threads(0, n[2] + 1);
-  std::vector<std::array<std::int64_t, 4>> counts(static_cast<std::size_t>(threads), {0, 0, 0, 0});
-  std::atomic<bool> stop{false};
-  run_workers(threads, stop, [&](int t) {
-    std::int64_t v = 0, e = 0, f = 0, c = 0;
-    std::vector<std::uint8_t> rows(static_cast<std::size_t>(4 * (nx + 2)), 0);
-    std::uint8_t* r00 = rows.data() + 1;  // voxel row (j, k), then (j - 1, k), (j, k - 1), (j - 1, k - 1)
-    std::uint8_t* r10 = r00 + (nx + 2);
-    std::uint8_t* r01 = r10 + (nx + 2);
-    std::uint8_t* r11 = r01 + (nx + 2);
-    auto load = [&](std::uint8_t* row, std::int64_t j, std::int64_t k) {
-      if (j < 0 || k < 0 || j >= n[1] || k >= n[2])
-        std::fill(row, row + nx, std::uint8_t{0});
-      else
-        for (std::int64_t i = 0; i < nx; ++i) row[i] = m.voxels[m.linear(i, j, k)] != 0;
-    };
-    for (std::int64_t k = (n[2] + 1) * t / threads; k < (n[2] + 1) * (t + 1) / threads; ++k)
-      for (std::int64_t j = 0; j <= n[1]; ++j) {
-        load(r00, j, k), load(r10, j - 1, k), load(r01, j, k - 1), load(r11, j - 1, k - 1);
-        for (std::int64_t i = 0; i <= nx; ++i) {
-          const bool s000 = r00[i], s100 = r00[i - 1], s010 = r10[i], s110 = r10[i - 1];
-          const bool s001 = r01[i], s101 = r01[i - 1], s011 = r11[i], s111 = r11[i - 1];
-          c += s000;
-          v += s000 || s100 || s010 || s110 || s001 || s101 || s011 || s111;
-          e += s000 || s010 || s001 || s011;  // edge along i from (i, j, k): voxels (i, j-1..j, k-1..k)
-          e += s000 || s100 || s001 || s101;  // along j: voxels (i-1..i, j, k-1..k)
-          e += s000 || s100 || s010 || s110;  // along k: voxels (i-1..i, j-1..j, k)
-          f += s000 || s100;                  // normal i at (i, j+1/2, k+1/2)
-          f += s000 || s010;                  // normal j
-          f += s000 || s001;                  // normal k
-        }
-      }
-    counts[static_cast<std::size_t>(t)] = {v, e, f, c};
-  });
+  // The complex with a vertex per voxel, an edge per face-adjacent pair, a square per 2x2 block in one plane and
+  // a cube per 2x2x2 block, all of whose voxels are set.
   std::int64_t v = 0, e = 0, f = 0, c = 0;
-  for (const auto& q : counts) v += q[0], e += q[1], f += q[2], c += q[3];
-  return components(m, 26) - (v - e + f - c);
+  for (std::int64_t k = 0; k < n[2]; ++k)
+    for (std::int64_t j = 0; j < n[1]; ++j)
+      for (std::int64_t i = 0; i < n[0]; ++i) {
+        if (!at(i, j, k)) continue;
+        const bool x = at(i + 1, j, k), y = at(i, j + 1, k), z = at(i, j, k + 1);
+        const bool xy = x && y && at(i + 1, j + 1, k), xz = x && z && at(i + 1, j, k + 1),
+                   yz = y && z && at(i, j + 1, k + 1);
+        v += 1;
+        e += x + y + z;
+        f += xy + xz + yz;
+        c += xy && xz && yz && at(i + 1, j + 1, k + 1);
+      }
+  return components(m, 6, seen) - (v - e + f - c);
 }
 
 struct UnionMaskCache::Entry {
@@ -473,10 +491,12 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   };
   // Computed when first needed: with BridgesFirst the dilation fill only when the bridges leave handles.
   std::vector<std::shared_ptr<const UnionMaskCache::Entry>> masks(fills.size());
-  ClosingScratch scratch;
+  std::shared_ptr<ClosingScratch> own_scratch;
+  if (cache && !cache->scratch) cache->scratch = std::make_shared<ClosingScratch>();
+  ClosingScratch& scratch = cache ? *cache->scratch : *(own_scratch = std::make_shared<ClosingScratch>());
+  Volume &best_field = scratch.best_field, &field = scratch.field;  // their storage serves every closing
   auto mask_of = [&](std::size_t f) -> const UnionMaskCache::Entry& {
     if (!masks[f]) {
-      scratch = ClosingScratch{};  // not held while a union mask (a distance transform per mesh) is built
       masks[f] = union_mask(fills[f]);
       if (masks[f]->om.union_voxels + masks[f]->om.seam_voxels == 0)
         throw TopologyError("surface_from_union_mask: the union mask is empty");
@@ -488,14 +508,13 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   for (std::size_t c = 0; c < closings.size(); ++c) {
     // The first fill whose closed field has no handle by the screen, else the one with the fewest (the first on ties).
     std::size_t best = 0;
-    Volume best_field;
     std::int64_t best_genus = 0;
     for (std::size_t f = 0; f < fills.size(); ++f) {
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
-      Volume field = closed_field(m.om.mask, o, closings[c], &m.d_in, scratch, screen);
+      closed_field(m.om.mask, o, closings[c], &m.d_in, scratch, field, screen);
       if (f == 0 || screen.prescreen_genus < best_genus)
-        best = f, best_field = std::move(field), best_genus = screen.prescreen_genus;
+        best = f, std::swap(best_field, field), best_genus = screen.prescreen_genus;
       if (best_genus <= 0) break;
     }
     result.prescreen_genus = best_genus;
@@ -506,7 +525,6 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
       result.screened_out.emplace_back(closings[c], result.prescreen_genus);
       continue;
     }
-    scratch = ClosingScratch{};  // not held while meshing
     mesh_field(best_field, o, lo, hi, margin, result);
     break;
   }
@@ -534,7 +552,9 @@ MaskSurfaceResult surface_of_mask(Mask mask, const MaskSurfaceOptions& o) {
   if (result.mask_voxels == 0) throw TopologyError("surface_of_mask: the mask is empty");
   const double s_max = std::max({g.spacing_mm[0], g.spacing_mm[1], g.spacing_mm[2]});
   ClosingScratch scratch;
-  const Volume field = closed_field(std::move(mask), o, o.closing_mm, nullptr, scratch, result);
+  Volume field;
+  closed_field(mask, o, o.closing_mm, nullptr, scratch, field, result);
+  scratch = ClosingScratch{};
   result.closing_mm = o.closing_mm;
   mesh_field(field, o, lo, hi, 3.0 * s_max + 3.0 * o.blur_sigma_voxels * s_max + o.closing_mm, result);
   return result;

@@ -66,8 +66,11 @@ std::int64_t voxel_genus(const Mask& mask, int connectivity = 26);
 //! serves one set of meshes: the caller must not pass it with other meshes.
 struct UnionMaskCache {
   struct Entry;
+  struct Scratch;
   std::vector<std::shared_ptr<const Entry>> entries;  //!< the unions computed on the last grid, one per seam fill
   int reuses = 0;                      //!< calls that took it instead of computing it again
+  //! Working memory of the closings, kept between calls: fresh grids per closing would be paged in anew each time.
+  std::shared_ptr<Scratch> scratch;
 };
 
 //! \throw psm::InvalidInput (no meshes, bad options), psm::TopologyError when the mask is empty or the mesher

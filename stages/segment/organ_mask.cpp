@@ -41,15 +41,23 @@ OrganMaskResult organ_mask(const std::vector<SurfaceMesh>& closed_meshes, const 
   const std::size_t n = static_cast<std::size_t>(sub.voxel_count());
 
   std::vector<std::uint8_t> inside(n, 0), seam(n, 0);
-  std::vector<Image<double>> d2;  // per mesh, squared distance to its voxels (only with seams)
+  // With seams: per voxel, how many meshes lie within seam_gap_mm (counted up to 2, all the seam test needs), from one
+  // distance transform per mesh in one reused buffer (a transform kept per mesh cost 8 bytes per voxel and mesh).
+  const bool seams = options.seam_gap_mm > 0.0 && closed_meshes.size() > 1;
+  const double g2 = options.seam_gap_mm * options.seam_gap_mm;
+  std::vector<std::uint8_t> near(seams ? n : 0, 0);
+  Image<double> d2;
   for (const SurfaceMesh& m : closed_meshes) {
     const Mask one =
         rasterize_meshes({m}, sub, {.labels = {}, .fill_rule = FillRule::NonZero, .threads = options.threads});
     for (std::size_t i = 0; i < n; ++i) inside[i] |= one.voxels[i];
-    if (options.seam_gap_mm > 0.0 && closed_meshes.size() > 1)
-      d2.push_back(squared_distance_transform_mm2(one, options.threads));
+    if (!seams) continue;
+    squared_distance_transform_mm2(one, d2, options.threads);
+    for (std::size_t i = 0; i < n; ++i)
+      if (d2.voxels[i] <= g2 && near[i] < 2) ++near[i];
   }
-  if (!d2.empty()) {
+  d2 = Image<double>{};
+  if (seams) {
     std::vector<std::uint8_t> other(n, 0);
     if (options.exclude != nullptr && !options.exclude->empty())
       other = rasterize_meshes(*options.exclude, sub,
@@ -94,12 +102,9 @@ OrganMaskResult organ_mask(const std::vector<SurfaceMesh>& closed_meshes, const 
         for (std::size_t i = 0; i < n; ++i) anchored[i] = static_cast<std::uint8_t>(anchored[i] + mine[i]);
       }
     }
-    const double g2 = options.seam_gap_mm * options.seam_gap_mm;
     for (std::size_t i = 0; i < n; ++i) {
       if (inside[i] || other[i]) continue;
-      int near = 0;
-      for (const Image<double>& d : d2) near += d.voxels[i] <= g2;
-      if (near < 2) continue;
+      if (near[i] < 2) continue;
       if (!anchored.empty() && anchored[i] < 2) {
         ++out.unanchored_voxels;
         continue;
