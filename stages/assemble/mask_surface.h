@@ -11,6 +11,7 @@
 #include "pipeline/mesh.h"
 #include "pipeline/volume.h"
 #include "stages/assemble/assemble_options.h"
+#include "stages/assemble/voxel_topology.h"  // voxel_genus
 
 namespace psm {
 
@@ -52,14 +53,6 @@ struct MaskSurfaceResult {
   //! skip_if_handles: the candidates skipped, (closing radius mm, voxel genus) in order.
   std::vector<std::pair<double, std::int64_t>> screened_out;
 };
-
-//! Total genus of the foreground voxels from their Euler characteristic, genus = components - chi, for either digital
-//! topology: 26 = the voxels as closed unit cubes (chi = V - E + F - C over the cells of the cube complex; an edge-
-//! or corner-only contact connects), 6 = face adjacency only (chi = voxels - face-adjacent pairs + full 2x2 squares -
-//! full 2x2x2 blocks). Cavities count as negative handles, so fill them first (close_and_fill does). Linear in the
-//! grid size; a screen, not a mesh check: the blurred 0.5 level the surface mesher sees lies between the two.
-//! \throw psm::InvalidInput for another connectivity.
-std::int64_t voxel_genus(const Mask& mask, int connectivity = 26);
 
 //! The union mask of one set of partial meshes and its dilation distance, kept between surface_from_union_mask calls
 //! that land on the same grid with the same seam fill (the assemble stage tries several closings in turn). One cache

@@ -1,0 +1,36 @@
+#pragma once
+// Voxel topology for the mask fallback (mask_surface.h): the morphological closing with cavity fill that removes a
+// union mask's thin tunnels and voids, and the genus screen that tells whether a closed mask still has handles.
+#include <cstdint>
+#include <vector>
+
+#include "pipeline/volume.h"
+
+namespace psm {
+
+//! Working memory of close_and_fill and voxel_genus, reused between calls on one grid (fresh 8-byte-per-voxel grids per
+//! closing are paged in anew each time).
+struct VoxelScratch {
+  Mask outside;                             //!< the complement of the dilation
+  Image<double> d_out;                      //!< its squared distance transform
+  std::vector<std::uint8_t> reached, seen;  //!< flood-fill marks
+};
+
+//! Morphological closing of `m` by a ball of radius r_mm (exact distance transforms; d_in: the squared distance
+//! transform of `m`, when the caller has it, else computed), then every background voxel that the grid border cannot
+//! reach through 6-connected background is filled (cavities). Removes the thin tunnels and voids that unstitched
+//! contact seams leave, which would otherwise become handles of the surface.
+void close_and_fill(Mask& m, double r_mm, const Image<double>* d_in, VoxelScratch& scratch);
+
+//! Total genus of the foreground voxels from their Euler characteristic, genus = components - chi, for either digital
+//! topology: 26 = the voxels as closed unit cubes (chi = V - E + F - C over the cells of the cube complex; an edge-
+//! or corner-only contact connects), 6 = face adjacency only (chi = voxels - face-adjacent pairs + full 2x2 squares -
+//! full 2x2x2 blocks). Cavities count as negative handles, so fill them first (close_and_fill does). Linear in the
+//! grid size; a screen, not a mesh check: the blurred 0.5 level the surface mesher sees lies between the two.
+//! \throw psm::InvalidInput for another connectivity.
+std::int64_t voxel_genus(const Mask& mask, int connectivity = 26);
+
+//! The same, with `seen` as the component count's working memory.
+std::int64_t voxel_genus(const Mask& mask, int connectivity, std::vector<std::uint8_t>& seen);
+
+}  // namespace psm
