@@ -166,8 +166,6 @@ void close_and_fill(Mask& m, double r_mm, const Image<double>* d_in_given, Voxel
 }
 
 std::int64_t voxel_genus(const Mask& m, int connectivity) {
-  if (connectivity != 6 && connectivity != 26)
-    throw InvalidInput("voxel_genus: connectivity must be 6 or 26, got " + std::to_string(connectivity));
   std::vector<std::uint8_t> seen;
   return voxel_genus(m, connectivity, seen);
 }
