@@ -19,6 +19,7 @@
 #include "pipeline/limits.h"
 #include "pipeline/stage_state.h"
 #include "pipeline/stage_state_codec.h"
+#include "stages/assemble/assemble_options.h"
 
 namespace psm::fuzz {
 
@@ -55,7 +56,8 @@ inline constexpr double kExamBudgetMb = 5000.0;
 //! no seeds: the same estimate and refusal (psm::ResourceLimitError), before any voxel is allocated.
 inline void exam_header_check(const Grid& grid, int stored_bytes_per_voxel) {
   const std::int64_t work = work_voxels_estimate(grid, false, {}, {}, 0.0, -1.0);
-  const MemoryEstimate estimate = estimate_run_memory(grid, stored_bytes_per_voxel, work);
+  const MemoryEstimate estimate =
+      estimate_run_memory(grid, stored_bytes_per_voxel, work, mask_grid_max_voxels(AssembleOptions{}));
   LimitsOptions limits;
   limits.max_memory_mb = kExamBudgetMb;
   check_memory_estimate(estimate, limits, "the fuzzed exam");

@@ -23,6 +23,12 @@ constexpr double kBaseMiB = 80.0;                 // the process, its libraries 
 constexpr double kPreprocessBytesPerWork = 24.0;  // resampled and smoothed copies of the work volume
 constexpr double kSegmentBytesPerWork = 24.0;     // work volume, feature volumes, masks
 constexpr double kAssembleBytesPerWork = 300.0;   // union masks on the half-voxel grid, distance maps, surfaces
+// The same stage per voxel of its mask-fallback grid (the organ's box at half a work voxel, at most
+// assemble.mask_max_mvoxels), whole-process peak over grid voxels: 29.7 B on MR05's liver (78.6 M grid voxels,
+// 2224 MiB) and 34.6 B on the CT liver resampled to 0.8 mm (99.9 M, capped; 3295 MiB); plus 40 %, and the work volume
+// and the segmentation kept beside it.
+constexpr double kAssembleBytesPerMaskVoxel = 49.0;
+constexpr double kAssembleKeptBytesPerWork = 16.0;
 constexpr double kTetrahedralizeMiB = 200.0;      // TetGen's meshes of the surfaces (size-bounded, not voxel-bound;
                                                   // the whole run of a small phantom peaks at 111 MiB)
 
@@ -88,7 +94,8 @@ std::int64_t work_voxels_estimate(const Grid& g, bool crop, const Vec3& lo_mm, c
   return static_cast<std::int64_t>(std::min(voxels, 9.0e18));
 }
 
-MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std::int64_t work_voxels) {
+MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std::int64_t work_voxels,
+                                   std::int64_t mask_grid_max_voxels) {
   MemoryEstimate e;
   e.exam_voxels = exam_grid.voxel_count();
   e.work_voxels = work_voxels;
@@ -97,7 +104,12 @@ MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std:
   e.ingest_mb = kBaseMiB + (4.0 + std::max(stored_bytes, 1)) * exam / kMiB;
   e.preprocess_mb = kBaseMiB + exam_float_mb + kPreprocessBytesPerWork * work / kMiB;
   e.segment_mb = kBaseMiB + exam_float_mb + kSegmentBytesPerWork * work / kMiB;
-  e.assemble_mb = kBaseMiB + exam_float_mb + kAssembleBytesPerWork * work / kMiB;
+  double assemble_bytes = kAssembleBytesPerWork * work;
+  if (mask_grid_max_voxels > 0)
+    assemble_bytes =
+        std::min(assemble_bytes, kAssembleKeptBytesPerWork * work +
+                                     kAssembleBytesPerMaskVoxel * static_cast<double>(mask_grid_max_voxels));
+  e.assemble_mb = kBaseMiB + exam_float_mb + assemble_bytes / kMiB;
   e.tetrahedralize_mb = kBaseMiB + exam_float_mb + 4.0 * work / kMiB + kTetrahedralizeMiB;
   return e;
 }

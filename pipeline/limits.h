@@ -30,8 +30,12 @@ struct MemoryEstimate {
 };
 
 //! `stored_bytes` per voxel as stored in the file (2 for int16); `work_voxels` the voxels of the work volume (the
-//! region of interest at the work spacing: work_voxels_estimate before preprocess, the real count after it).
-MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std::int64_t work_voxels);
+//! region of interest at the work spacing: work_voxels_estimate before preprocess, the real count after it);
+//! `mask_grid_max_voxels` the cap of the assemble stage's mask-fallback grid (assemble.mask_max_mvoxels; 0 = none),
+//! which bounds that stage's estimate whatever the work volume (the organ's box at half a voxel is at most 8 work
+//! voxels' worth per work voxel, and at most the cap).
+MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std::int64_t work_voxels,
+                                   std::int64_t mask_grid_max_voxels);
 
 //! The work volume's voxels before preprocess ran: the box `lo_mm`-`hi_mm` (LPS, the seeds' bounding box) grown by
 //! `margin_mm` on each side, clipped to the exam, at the isotropic `spacing_mm` (0 = the exam's smallest spacing;

@@ -82,7 +82,8 @@ PipelineOutcome run_pipeline(const PipelineRequest& request, Console& console, c
     watchdog.set_stage(names[i]);
     // Once preprocess ran, the work volume's real size replaces the estimate made from the exam's header.
     if (data.exam && data.work_volume && names[i] != "tetrahedralize" && names[i] != "export")
-      check_memory_estimate(estimate_run_memory(data.exam->image.grid, 4, data.work_volume->grid.voxel_count()),
+      check_memory_estimate(estimate_run_memory(data.exam->image.grid, 4, data.work_volume->grid.voxel_count(),
+                                                mask_grid_max_voxels(data.config.assemble)),
                             data.config.limits, "the " + names[i] + " stage of " + data.inputs.exam.string());
     sr.key = keys[i];
     const StageCaching caching = stage_caching(names[i]);

@@ -216,6 +216,7 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
       const std::string label = "meshed again with closing " + format_mm(closing_voxels) + " voxels: ";
       try {
         ms = surface_from_union_mask({stitched}, {.voxel_mm = o.mask_voxel_rel * o.voxel_mm,
+                                                  .max_grid_voxels = mask_grid_max_voxels(o),
                                                   .seam_gap_mm = 0.0,
                                                   .closing_mm = closing_voxels * o.voxel_mm,
                                                   .facet_size_rel = 1.0 / o.mask_voxel_rel,
@@ -389,6 +390,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
   auto mask_options = [&](std::vector<double> closing_voxels, bool screen, bool mesh_first = false) {
     for (double& c : closing_voxels) c *= options.mask_closing_voxels * options.voxel_mm;
     return MaskSurfaceOptions{.voxel_mm = options.mask_voxel_rel * options.voxel_mm,
+                              .max_grid_voxels = mask_grid_max_voxels(options),
                               .seam_gap_mm = options.mask_seam_gap_voxels * options.voxel_mm,
                               .seam_anchor_mm = options.mask_seam_anchor_voxels < 0.0
                                                     ? -1.0
@@ -436,6 +438,8 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     r.seam_vertices.clear();
     r.path = AssemblePath::MaskSurface;
     r.mask_closing_voxels = ms.closing_mm / options.voxel_mm;
+    r.mask_grid_voxel_mm = ms.grid_voxel_mm;
+    r.mask_grid_voxels = ms.grid_voxels;
     r.mask_seam_fill = ms.seam_fill == SeamFill::Bridges ? "bridges" : "dilation";
     return true;
   };

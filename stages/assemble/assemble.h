@@ -39,6 +39,8 @@ struct AssembleResult {
   std::vector<std::int32_t> seam_vertices;  //!< into surface: stitch: loop vertices; union: corefinement vertices
   double mask_closing_voxels = 0.0;      //!< mask-surface: the closing radius that gave a valid surface
   std::string mask_seam_fill;            //!< mask-surface: the seam fill of that surface ("dilation", "bridges")
+  double mask_grid_voxel_mm = 0.0;       //!< mask-surface: the union mask's grid spacing (assemble.mask_max_mvoxels)
+  std::int64_t mask_grid_voxels = 0;     //!< mask-surface: its voxel count
   std::int64_t snapped_vertices = 0;     //!< mask-surface: vertices pulled onto a partial mesh (snap_to_parts)
   double snap_max_move_mm = 0.0;         //!< mask-surface: largest pull
   std::int64_t untangled_pairs = 0;      //!< stitch: crossing face pairs of the zipped surface before untangling

@@ -2,6 +2,7 @@
 // Plain data of the assemble stage (METHOD.md §4): the partial meshes of one organ as the segment stage leaves them
 // (closed quad-spheres with static contact vertices) and the options of every step. Light header.
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -80,6 +81,10 @@ struct AssembleOptions {
   //! up to mask_seam_gap_voxels x voxel_mm wide filled, meshed by CGAL's Delaunay surface mesher.
   bool try_mask_surface = true;
   double mask_voxel_rel = 0.5;
+  //! Mask fallback: the grid holds at most this many million voxels; a larger organ box (a fine exam: a liver on a
+  //! 0.8 mm CT gives about 150 M at half a voxel) gets a coarser grid spacing instead, so the fallback's memory
+  //! (about 35-45 bytes per grid voxel) and time stay bounded whatever the exam's resolution. 0 = no limit.
+  double mask_max_mvoxels = 100.0;
   double mask_seam_gap_voxels = 3.0;
   double mask_closing_voxels = 1.5;
   //! Mask fallback: >= 0 limits the seam fill to within (mask_seam_gap_voxels + this) voxels of the static vertices
@@ -135,6 +140,8 @@ struct AssembleOptions {
             flag("try_mask_surface", try_mask_surface,
                  "last fallback: mesh the surface of the union mask when stitching and the union fail"),
             real("mask_voxel_rel", mask_voxel_rel, 0.05, 10.0, "", "mask fallback grid spacing, fraction of a voxel"),
+            real("mask_max_mvoxels", mask_max_mvoxels, 0.0, 100000.0, "M voxels",
+                 "mask fallback: largest grid; a larger organ box gets a coarser spacing; 0 = no limit"),
             real("mask_seam_gap_voxels", mask_seam_gap_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: gaps up to this wide between two meshes are filled"),
             real("mask_seam_anchor_voxels", mask_seam_anchor_voxels, -1.0, 100.0, "voxels",
@@ -155,5 +162,10 @@ struct AssembleOptions {
                  "mask fallback: pulls that make a triangle angle smaller than this are set back")};
   }
 };
+
+//! assemble.mask_max_mvoxels as a voxel count (MaskSurfaceOptions::max_grid_voxels, estimate_run_memory); 0 = none.
+inline std::int64_t mask_grid_max_voxels(const AssembleOptions& o) {
+  return static_cast<std::int64_t>(std::llround(o.mask_max_mvoxels * 1e6));
+}
 
 }  // namespace psm

@@ -84,6 +84,8 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
          {"fallback_reason", r.fallback_reason},
          {"mask_closing_voxels", r.mask_closing_voxels},
          {"mask_seam_fill", r.mask_seam_fill},
+         {"mask_grid_voxel_mm", r.mask_grid_voxel_mm},
+         {"mask_grid_voxels", r.mask_grid_voxels},
          {"mask_snapped_vertices", r.snapped_vertices},
          {"mask_snap_max_move_mm", r.snap_max_move_mm},
          {"spheres", parts.size()},

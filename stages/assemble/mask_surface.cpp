@@ -162,15 +162,14 @@ std::int64_t keep_largest_component(SurfaceMesh& m) {
   return std::max<std::int64_t>(0, roots - 1);
 }
 
-//! The field whose 0.5 level is meshed, into `field` (its storage reused): `in` closed by closing_mm (d_in: its
-//! squared distance transform, when the caller has it) with cavities filled, then blurred; sets
-//! result.prescreen_genus.
-void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm, const Image<double>* d_in,
+//! The field whose 0.5 level is meshed, into `field` (its storage reused): `in` closed by closing_mm (levels: its
+//! dilations, when the caller has them) with cavities filled, then blurred; sets result.prescreen_genus.
+void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm, const DilationLevels* levels,
                   ClosingScratch& scratch, Volume& field, MaskSurfaceResult& result) {
   Mask& mask = scratch.mask;
   mask.grid = in.grid;
   mask.voxels.assign(in.voxels.begin(), in.voxels.end());
-  close_and_fill(mask, closing_mm, d_in, scratch.voxels);
+  close_and_fill(mask, closing_mm, levels, scratch.voxels);
   field.grid = mask.grid;
   field.voxels.resize(mask.voxels.size());
   for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = mask.voxels[i] ? 1.0f : 0.0f;
@@ -226,7 +225,9 @@ struct UnionMaskCache::Entry {
   Grid grid;
   double seam_gap_mm = 0.0, anchor_mm = -1.0, bridges_mm = 0.0;  //!< the fill (bridges_mm > 0: bridges only)
   OrganMaskResult om;
-  Image<double> d_in;  //!< squared distance transform (mm^2) of om.mask
+  //! om.mask's dilations by the closing radii of the call that made the entry (a later call's other radii are
+  //! computed by close_and_fill itself)
+  DilationLevels dilation;
 };
 
 namespace {
@@ -257,13 +258,27 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   if (closings.empty()) closings.push_back(o.closing_mm);
   for (double c : closings)
     if (!(c >= 0.0)) throw InvalidInput("surface_from_union_mask: closing radius " + std::to_string(c) + " mm");
-  const double h = o.voxel_mm;
-  const double margin = 3.0 * h + 3.0 * o.blur_sigma_voxels * h + *std::max_element(closings.begin(), closings.end());
+  if (o.max_grid_voxels < 0)
+    throw InvalidInput("surface_from_union_mask: max_grid_voxels " + std::to_string(o.max_grid_voxels) + " < 0");
+  // The grid: the meshes' box plus a margin for the blur and the largest closing, at voxel_mm, or coarser when that
+  // holds more than max_grid_voxels (the margin, partly in voxels, grows with the voxel: the count is recomputed).
+  const double closing_max = *std::max_element(closings.begin(), closings.end());
+  double h = o.voxel_mm, margin = 0.0;
   Grid grid;
-  grid.spacing_mm = {h, h, h};
-  for (int a = 0; a < 3; ++a) {
-    grid.origin_mm[a] = lo[a] - margin;
-    grid.size[a] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a] + 2.0 * margin) / h)) + 1;
+  for (int attempt = 0;; ++attempt) {
+    margin = 3.0 * h + 3.0 * o.blur_sigma_voxels * h + closing_max;
+    grid.spacing_mm = {h, h, h};
+    for (int a = 0; a < 3; ++a) {
+      grid.origin_mm[a] = lo[a] - margin;
+      grid.size[a] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a] + 2.0 * margin) / h)) + 1;
+    }
+    const double count =
+        static_cast<double>(grid.size[0]) * static_cast<double>(grid.size[1]) * static_cast<double>(grid.size[2]);
+    if (o.max_grid_voxels == 0 || count <= static_cast<double>(o.max_grid_voxels)) break;
+    if (attempt == 100)
+      throw InvalidInput("surface_from_union_mask: no grid spacing fits " + std::to_string(o.max_grid_voxels) +
+                         " voxels");
+    h *= std::max(1.001, std::cbrt(count / static_cast<double>(o.max_grid_voxels)));
   }
   const bool anchored = o.seam_anchor_mm >= 0.0 && meshes.size() > 1;
   // The union masks to choose from, in order: the contact bridges and / or the dilation fill.
@@ -276,6 +291,9 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   if (o.seam_fill != SeamFill::Bridges || !several)
     fills.push_back({o.seam_gap_mm, anchored ? o.seam_anchor_mm : -1.0, 0.0});
   if (o.seam_fill == SeamFill::Bridges && several) fills.push_back({0.0, -1.0, o.bridge_length_mm});
+  std::shared_ptr<ClosingScratch> own_scratch;
+  if (cache && !cache->scratch) cache->scratch = std::make_shared<ClosingScratch>();
+  ClosingScratch& scratch = cache ? *cache->scratch : *(own_scratch = std::make_shared<ClosingScratch>());
   auto union_mask = [&](const Fill& f) {
     if (cache) {
       std::erase_if(cache->entries, [&](const auto& e) { return !same_grid(e->grid, grid); });
@@ -304,16 +322,14 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     if (f.bridges_mm > 0.0)
       e->om.seam_voxels += add_contact_bridges(e->om.mask, meshes, {.max_length_mm = f.bridges_mm}).added_voxels;
     // One dilation distance serves every closing; only the erosion is per radius.
-    if (e->om.union_voxels + e->om.seam_voxels > 0) e->d_in = squared_distance_transform_mm2(e->om.mask);
+    if (e->om.union_voxels + e->om.seam_voxels > 0)
+      e->dilation = dilation_levels(e->om.mask, closings, scratch.voxels.d_out);
     std::shared_ptr<const UnionMaskCache::Entry> shared = e;
     if (cache) cache->entries.push_back(shared);
     return shared;
   };
   // Computed when first needed: with BridgesFirst the dilation fill only when the bridges leave handles.
   std::vector<std::shared_ptr<const UnionMaskCache::Entry>> masks(fills.size());
-  std::shared_ptr<ClosingScratch> own_scratch;
-  if (cache && !cache->scratch) cache->scratch = std::make_shared<ClosingScratch>();
-  ClosingScratch& scratch = cache ? *cache->scratch : *(own_scratch = std::make_shared<ClosingScratch>());
   Volume &best_field = scratch.best_field, &field = scratch.field;  // their storage serves every closing
   auto mask_of = [&](std::size_t f) -> const UnionMaskCache::Entry& {
     if (!masks[f]) {
@@ -324,6 +340,8 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     return *masks[f];
   };
   MaskSurfaceResult result;
+  result.grid_voxel_mm = h;
+  result.grid_voxels = grid.voxel_count();
   mask_of(0);
   for (std::size_t c = 0; c < closings.size(); ++c) {
     // The first fill whose closed field has no handle by the screen, else the one with the fewest (the first on ties).
@@ -332,7 +350,7 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     for (std::size_t f = 0; f < fills.size(); ++f) {
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
-      closed_field(m.om.mask, o, closings[c], &m.d_in, scratch, field, screen);
+      closed_field(m.om.mask, o, closings[c], &m.dilation, scratch, field, screen);
       if (f == 0 || screen.prescreen_genus < best_genus)
         best = f, std::swap(best_field, field), best_genus = screen.prescreen_genus;
       if (best_genus <= 0) break;

@@ -17,6 +17,9 @@ namespace psm {
 
 struct MaskSurfaceOptions {
   double voxel_mm = 1.0;            //!< spacing of the rasterisation grid (> 0)
+  //! surface_from_union_mask: the grid holds at most this many voxels; when the meshes' box at voxel_mm needs more,
+  //! the spacing grows until it fits (MaskSurfaceResult::grid_voxel_mm). 0 = no limit.
+  std::int64_t max_grid_voxels = 0;
   double seam_gap_mm = 2.0;         //!< gaps up to this wide between two partial meshes are filled
   //! surface_from_union_mask: >= 0: the seam fill is limited to within seam_gap_mm + this of the static vertices of
   //! two meshes (OrganMaskOptions::seam_anchors): the gap between contact patches, not the open creases beyond
@@ -46,6 +49,8 @@ struct MaskSurfaceOptions {
 struct MaskSurfaceResult {
   SurfaceMesh surface;           //!< closed, outward; the largest component
   std::int64_t mask_voxels = 0;  //!< inside the union (seams included)
+  double grid_voxel_mm = 0.0;    //!< surface_from_union_mask: the grid's spacing (voxel_mm unless max_grid_voxels)
+  std::int64_t grid_voxels = 0;  //!< the grid's voxel count
   std::int64_t components_dropped = 0;
   SeamFill seam_fill = SeamFill::Dilation;  //!< the fill of the surface (Dilation or Bridges)
   std::int64_t prescreen_genus = -1;  //!< voxel_genus of the closed, blurred mask at the 0.5 level (-1: not computed)

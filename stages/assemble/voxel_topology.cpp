@@ -136,16 +136,44 @@ std::int64_t genus_26(const Mask& m, std::vector<std::uint8_t>& seen) {
 
 }  // namespace
 
-void close_and_fill(Mask& m, double r_mm, const Image<double>* d_in_given, VoxelScratch& scratch) {
+int DilationLevels::index_of(double r_mm) const {
+  const auto it = std::lower_bound(radii_mm.begin(), radii_mm.end(), r_mm);
+  return it != radii_mm.end() && *it == r_mm ? static_cast<int>(it - radii_mm.begin()) : -1;
+}
+
+DilationLevels dilation_levels(const Mask& m, std::vector<double> radii_mm, Image<double>& work) {
+  DilationLevels out;
+  std::erase_if(radii_mm, [](double r) { return !(r > 0.0); });
+  std::sort(radii_mm.begin(), radii_mm.end());
+  radii_mm.erase(std::unique(radii_mm.begin(), radii_mm.end()), radii_mm.end());
+  if (radii_mm.empty() || radii_mm.size() > 254) return out;
+  squared_distance_transform_mm2(m, work);
+  std::vector<double> r2(radii_mm.size());
+  for (std::size_t c = 0; c < r2.size(); ++c) r2[c] = radii_mm[c] * radii_mm[c];  // as close_and_fill squares them
+  out.level.resize(m.voxels.size());
+  const auto none = static_cast<std::uint8_t>(r2.size());
+  for (std::size_t i = 0; i < out.level.size(); ++i) {
+    const double d = work.voxels[i];
+    // Squares of ascending radii ascend, so the first radius that reaches the voxel is found by a binary search.
+    out.level[i] =
+        d > r2.back() ? none : static_cast<std::uint8_t>(std::lower_bound(r2.begin(), r2.end(), d) - r2.begin());
+  }
+  out.radii_mm = std::move(radii_mm);
+  return out;
+}
+
+void close_and_fill(Mask& m, double r_mm, const DilationLevels* levels, VoxelScratch& scratch) {
   const double r2 = r_mm * r_mm;
   if (r_mm > 0.0) {
-    Image<double> d_in_own;
-    if (!d_in_given) d_in_own = squared_distance_transform_mm2(m);
-    const Image<double>& d_in = d_in_given ? *d_in_given : d_in_own;
     Mask& outside = scratch.outside;  // the complement of the dilation
     outside.grid = m.grid;
     outside.voxels.resize(m.voxels.size());
-    for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = d_in.voxels[i] <= r2 ? 0 : 1;
+    if (const int c = levels ? levels->index_of(r_mm) : -1; c >= 0) {
+      for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = levels->level[i] <= c ? 0 : 1;
+    } else {
+      squared_distance_transform_mm2(m, scratch.d_out);
+      for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = scratch.d_out.voxels[i] <= r2 ? 0 : 1;
+    }
     squared_distance_transform_mm2(outside, scratch.d_out);
     for (std::size_t i = 0; i < m.voxels.size(); ++i) m.voxels[i] = scratch.d_out.voxels[i] > r2 ? 1 : 0;
   }

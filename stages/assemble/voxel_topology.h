@@ -16,11 +16,25 @@ struct VoxelScratch {
   std::vector<std::uint8_t> reached, seen;  //!< flood-fill marks
 };
 
-//! Morphological closing of `m` by a ball of radius r_mm (exact distance transforms; d_in: the squared distance
-//! transform of `m`, when the caller has it, else computed), then every background voxel that the grid border cannot
-//! reach through 6-connected background is filled (cavities). Removes the thin tunnels and voids that unstitched
-//! contact seams leave, which would otherwise become handles of the surface.
-void close_and_fill(Mask& m, double r_mm, const Image<double>* d_in, VoxelScratch& scratch);
+//! One mask's dilations by several radii, from one squared distance transform, in a byte per voxel instead of the
+//! transform's eight: level[v] is the index of the smallest radius whose dilation reaches v (squared distance <= r^2
+//! in mm^2, the comparison close_and_fill makes with the transform itself), radii_mm.size() where none does.
+struct DilationLevels {
+  std::vector<double> radii_mm;     //!< ascending, distinct, > 0; empty when there were more than 254
+  std::vector<std::uint8_t> level;  //!< per voxel of the mask's grid
+  //! The index of exactly r_mm in radii_mm, -1 when it is not there.
+  int index_of(double r_mm) const;
+};
+
+//! The levels of `m` for the radii > 0 among radii_mm (sorted and made distinct here; more than 254 give empty
+//! levels, which close_and_fill then does without). `work` holds the distance transform (its storage reused).
+DilationLevels dilation_levels(const Mask& m, std::vector<double> radii_mm, Image<double>& work);
+
+//! Morphological closing of `m` by a ball of radius r_mm (exact distance transforms; the dilation from `levels`
+//! when they hold r_mm, else from a transform of `m` computed here), then every background voxel that the grid
+//! border cannot reach through 6-connected background is filled (cavities). Removes the thin tunnels and voids that
+//! unstitched contact seams leave, which would otherwise become handles of the surface.
+void close_and_fill(Mask& m, double r_mm, const DilationLevels* levels, VoxelScratch& scratch);
 
 //! Total genus of the foreground voxels from their Euler characteristic, genus = components - chi, for either digital
 //! topology: 26 = the voxels as closed unit cubes (chi = V - E + F - C over the cells of the cube complex; an edge-

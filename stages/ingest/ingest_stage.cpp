@@ -52,7 +52,7 @@ void IngestStage::run(PipelineData& data, StageContext& ctx) const {
     const bool crop = pre.crop.enabled && lo[0] <= hi[0] && std::isfinite(lo[0] + lo[1] + lo[2] + hi[0] + hi[1] + hi[2]);
     const double spacing = pre.resample.enabled ? pre.resample.target_spacing_mm : -1.0;
     const std::int64_t work = work_voxels_estimate(grid, crop, lo, hi, pre.crop.margin_mm, spacing);
-    estimate = estimate_run_memory(grid, stored_bytes, work);
+    estimate = estimate_run_memory(grid, stored_bytes, work, mask_grid_max_voxels(data.config.assemble));
     check_memory_estimate(estimate, data.config.limits, "the exam " + data.inputs.exam.string());
   };
   Exam exam = read_exam(data.inputs.exam, options, check);

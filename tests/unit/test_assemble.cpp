@@ -24,6 +24,7 @@
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
 #include "stages/assemble/zipper.h"
+#include "stages/evaluate/metrics.h"
 #include "stages/segment/organ_mask.h"
 #include "stages/segment/quad_sphere.h"
 #include "support/cgal_oracle.h"
@@ -653,6 +654,47 @@ TEST_CASE("assemble: the union-mask cache gives the same surfaces and is taken o
   CHECK(a.surface.vertices_lps_mm == b.surface.vertices_lps_mm);
 }
 
+// A fine exam's organ box at half a voxel can hold hundreds of millions of voxels; the grid cap coarsens the spacing
+// instead, and the surface stays valid and close to the meshes.
+TEST_CASE("assemble: the union mask's grid cap coarsens the spacing to fit and keeps a valid surface", "[assemble]") {
+  const test::ContactFixture& f = test::contact_fixture("two");
+  const std::vector<PartialMesh> parts = partial_meshes_of(f.deformed, 0);
+  double parts_volume = 0.0;
+  for (const PartialMesh& m : parts) parts_volume += test::signed_volume(m.vertices_lps_mm, m.triangles);
+  MaskSurfaceOptions o{.voxel_mm = 0.5 * f.voxel_mm, .seam_gap_mm = 3.0 * f.voxel_mm, .closing_mm = 1.0 * f.voxel_mm};
+  const MaskSurfaceResult fine = surface_from_union_mask(parts, o);
+  CHECK(fine.grid_voxel_mm == o.voxel_mm);
+  REQUIRE(fine.grid_voxels > 1000);
+  o.max_grid_voxels = fine.grid_voxels;  // exactly enough: unchanged
+  const MaskSurfaceResult same = surface_from_union_mask(parts, o);
+  CHECK(same.grid_voxel_mm == o.voxel_mm);
+  CHECK(same.surface.triangles == fine.surface.triangles);
+  o.max_grid_voxels = fine.grid_voxels / 2;
+  const MaskSurfaceResult coarse = surface_from_union_mask(parts, o);
+  std::cout << "mask grid cap: " << fine.grid_voxels << " voxels at " << fine.grid_voxel_mm << " mm -> "
+            << coarse.grid_voxels << " at " << coarse.grid_voxel_mm << " mm, " << fine.surface.triangles.size()
+            << " -> " << coarse.surface.triangles.size() << " triangles\n";
+  CHECK(coarse.grid_voxels <= o.max_grid_voxels);
+  CHECK(coarse.grid_voxels > o.max_grid_voxels / 2);  // not coarser than needed
+  // Half the voxels: at least cbrt(2) times the spacing (more: the margin is partly in voxels and grows with them).
+  CHECK(coarse.grid_voxel_mm > 1.26 * o.voxel_mm);
+  CHECK(coarse.grid_voxel_mm < 1.6 * o.voxel_mm);
+  const Topology t = topology(coarse.surface.triangles, coarse.surface.vertices_lps_mm.size());
+  CHECK(t.closed_oriented);
+  CHECK(t.components == 1);
+  CHECK(t.euler == 2);
+  CHECK_FALSE(test::cgal_self_intersects(coarse.surface.vertices_lps_mm, coarse.surface.triangles));
+  const double v_fine = test::signed_volume(fine.surface.vertices_lps_mm, fine.surface.triangles);
+  const double v_coarse = test::signed_volume(coarse.surface.vertices_lps_mm, coarse.surface.triangles);
+  CHECK(v_coarse > parts_volume);
+  CHECK(std::abs(v_coarse - v_fine) < 0.03 * v_fine);
+  CHECK(coarse.surface.triangles.size() < fine.surface.triangles.size());
+  o.max_grid_voxels = -1;
+  CHECK_THROWS_AS(surface_from_union_mask(parts, o), InvalidInput);
+  o.max_grid_voxels = 10;  // no spacing fits: the margin alone needs more
+  CHECK_THROWS_WITH(surface_from_union_mask(parts, o), Catch::Contains("no grid spacing fits 10 voxels"));
+}
+
 TEST_CASE("assemble: voxel_genus counts the handles of closed voxel sets", "[assemble]") {
   Grid g;
   g.size = {20, 14, 9};
@@ -700,6 +742,49 @@ TEST_CASE("assemble: voxel_genus counts the handles of closed voxel sets", "[ass
   CHECK(voxel_genus(two) == 0);
   CHECK(voxel_genus(two, 6) == 0);
   CHECK_THROWS_AS(voxel_genus(two, 18), InvalidInput);
+}
+
+// The union masks keep their dilations as levels instead of a distance transform: the same closings, byte for byte.
+TEST_CASE("assemble: dilation levels give the distance transform's dilations and the same closings", "[assemble]") {
+  Grid g;
+  g.size = {23, 17, 11};
+  g.spacing_mm = {0.45, 0.45, 0.45};  // not a binary fraction: squared distances are rounded
+  std::mt19937 rng(7);
+  Mask m(g, 0);
+  for (auto& v : m.voxels) v = (rng() % 1000) < 8 ? 1 : 0;
+  m.voxels[m.linear(11, 8, 5)] = 1;
+  const std::vector<double> radii{1.35, 0.45, 0.0, 1.35, 1.8, -1.0, 0.9};
+  Image<double> work;
+  const DilationLevels levels = dilation_levels(m, radii, work);
+  REQUIRE(levels.radii_mm == std::vector<double>{0.45, 0.9, 1.35, 1.8});  // > 0, sorted, distinct
+  CHECK(levels.index_of(1.35) == 2);
+  CHECK(levels.index_of(1.3500000001) == -1);
+  CHECK(levels.index_of(0.0) == -1);
+  const Image<double> d2 = squared_distance_transform_mm2(m);
+  std::size_t reached_by_largest = 0;
+  for (int c = 0; c < 4; ++c) {
+    const double r = levels.radii_mm[static_cast<std::size_t>(c)];
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) {
+      const bool dilated = d2.voxels[i] <= r * r;
+      if ((levels.level[i] <= c) != dilated) FAIL("voxel " << i << ", radius " << r);
+      reached_by_largest += c == 3 && dilated;
+    }
+  }
+  CHECK(reached_by_largest > m.voxels.size() / 2);
+  CHECK(reached_by_largest < m.voxels.size());  // some voxel is beyond every radius: level 4
+  // close_and_fill with the levels equals close_and_fill with its own transform, for listed and unlisted radii.
+  VoxelScratch scratch;
+  for (const double r : {0.45, 1.35, 1.8, 2.25}) {
+    Mask a = m, b = m;
+    close_and_fill(a, r, &levels, scratch);
+    close_and_fill(b, r, nullptr, scratch);
+    CHECK(a.voxels == b.voxels);
+  }
+  std::vector<double> many;
+  for (int i = 1; i <= 255; ++i) many.push_back(0.01 * i);
+  const DilationLevels none = dilation_levels(m, many, work);  // more than a byte holds: no levels
+  CHECK(none.radii_mm.empty());
+  CHECK(none.index_of(0.01) == -1);
 }
 
 TEST_CASE("assemble: voxel_genus agrees with a voxel-by-voxel count on random masks", "[assemble]") {

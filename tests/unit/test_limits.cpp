@@ -34,7 +34,7 @@ bool stops_within(const RunWatchdog& w, double seconds) {
 TEST_CASE("the memory estimate covers the peaks measured on a real MR liver, without being absurd", "[limits]") {
   // report.json of psmesh on mr_chaos_t2spir_02 (issue 7's evaluation): 10,561,536 work voxels, assemble peak
   // 2215 MiB, preprocess and segment peaks 152 and 163 MiB.
-  const MemoryEstimate e = estimate_run_memory(mr_grid(), 2, 10561536);
+  const MemoryEstimate e = estimate_run_memory(mr_grid(), 2, 10561536, 100000000);
   CHECK(e.exam_voxels == 256 * 256 * 31);
   CHECK(e.assemble_mb >= 2215.0);
   CHECK(e.assemble_mb <= 3.0 * 2215.0);
@@ -42,6 +42,27 @@ TEST_CASE("the memory estimate covers the peaks measured on a real MR liver, wit
   CHECK(e.segment_mb >= 163.0);
   CHECK(e.peak_mb() == Approx(e.assemble_mb));
   CHECK_THAT(e.describe(), Catch::Contains("assemble") && Catch::Contains("MiB"));
+}
+
+TEST_CASE("the assemble estimate is bounded by the mask grid's cap: a liver on a 0.8 mm CT is not refused",
+          "[limits]") {
+  // ct_totalseg_example resampled to 0.8 x 0.8 x 1.0 mm (457 x 378 x 336 voxels): its ROI grew to 457 x 335 x 420
+  // work voxels at 0.8 mm. psmesh run peaked in assemble at 5016 MiB with its mask grid at 0.4 mm (about 114 M
+  // voxels), and at 3295 MiB now (capped: 99.9 M at 0.418 mm; dilations kept as levels); with the estimate per work
+  // voxel alone it was refused at 18.3 GiB on a 24 GB machine (75 % budget: 17.7 GiB).
+  Grid ct;
+  ct.size = {457, 378, 336};
+  ct.spacing_mm = {0.8, 0.8, 1.0};
+  const std::int64_t work = 457LL * 335 * 420;
+  const MemoryEstimate capped = estimate_run_memory(ct, 2, work, 100000000);
+  const MemoryEstimate uncapped = estimate_run_memory(ct, 2, work, 0);
+  CHECK(capped.assemble_mb >= 5016.0);
+  CHECK(capped.peak_mb() < 0.75 * 24.0 * 1024.0 * 0.5);  // half the budget of a 24 GB machine
+  CHECK(uncapped.assemble_mb > 18.0 * 1024.0);
+  CHECK(capped.preprocess_mb == uncapped.preprocess_mb);
+  // A small work volume keeps the per-work-voxel figure (the cap does not raise it).
+  CHECK(estimate_run_memory(mr_grid(), 2, 10561536, 100000000).assemble_mb ==
+        estimate_run_memory(mr_grid(), 2, 10561536, 0).assemble_mb);
 }
 
 TEST_CASE("the work-volume estimate is the seeds' box plus the margin, clipped to the exam, at the work spacing",
@@ -60,7 +81,7 @@ TEST_CASE("the work-volume estimate is the seeds' box plus the margin, clipped t
 }
 
 TEST_CASE("an estimate over the budget is refused with the figures and the flag named", "[limits]") {
-  const MemoryEstimate e = estimate_run_memory(mr_grid(), 2, 10561536);
+  const MemoryEstimate e = estimate_run_memory(mr_grid(), 2, 10561536, 100000000);
   LimitsOptions limits;
   limits.max_memory_mb = 1000.0;
   try {
