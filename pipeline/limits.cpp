@@ -121,7 +121,10 @@ void check_memory_estimate(const MemoryEstimate& e, const LimitsOptions& limits,
                            std::to_string(e.exam_voxels) + " exam voxels, " + std::to_string(e.work_voxels) +
                            " work voxels) but the memory budget is " + budget_text(limits, budget) +
                            "; crop tighter (preprocess.crop.margin_mm) or resample coarser "
-                           "(preprocess.resample.target_spacing_mm)");
+                           "(preprocess.resample.target_spacing_mm)" +
+                           (e.assemble_mb >= e.peak_mb() ? std::string(", or cap the assemble stage's mask grid lower "
+                                                                       "(assemble.mask_max_mvoxels)")
+                                                         : std::string()));
 }
 
 RunWatchdog::RunWatchdog(const LimitsOptions& limits, const std::atomic<bool>* caller_cancel,

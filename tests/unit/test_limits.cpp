@@ -90,7 +90,8 @@ TEST_CASE("an estimate over the budget is refused with the figures and the flag 
   } catch (const ResourceLimitError& err) {
     CHECK(err.exit_code() == 15);
     CHECK_THAT(err.what(), Catch::StartsWith("the exam x.nii.gz would need an estimated") &&
-                               Catch::Contains("--max-memory") && Catch::Contains("1000 MiB"));
+                               Catch::Contains("--max-memory") && Catch::Contains("1000 MiB") &&
+                               Catch::Contains("assemble.mask_max_mvoxels"));  // assemble is the peak here
   }
   limits.max_memory_mb = 1e6;
   CHECK_NOTHROW(check_memory_estimate(e, limits, "x"));
