@@ -99,6 +99,7 @@ MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std:
   MemoryEstimate e;
   e.exam_voxels = exam_grid.voxel_count();
   e.work_voxels = work_voxels;
+  e.mask_grid_max_voxels = mask_grid_max_voxels;
   const double exam = static_cast<double>(e.exam_voxels), work = static_cast<double>(work_voxels);
   const double exam_float_mb = 4.0 * exam / kMiB;  // the exam stays in memory for the whole run
   e.ingest_mb = kBaseMiB + (4.0 + std::max(stored_bytes, 1)) * exam / kMiB;
@@ -117,14 +118,16 @@ MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std:
 void check_memory_estimate(const MemoryEstimate& e, const LimitsOptions& limits, const std::string& exam) {
   const double budget = memory_budget_mb(limits);
   if (e.peak_mb() <= budget) return;
-  throw ResourceLimitError(exam + " would need an estimated " + mib(e.peak_mb()) + " (" + e.describe() + "; " +
-                           std::to_string(e.exam_voxels) + " exam voxels, " + std::to_string(e.work_voxels) +
-                           " work voxels) but the memory budget is " + budget_text(limits, budget) +
-                           "; crop tighter (preprocess.crop.margin_mm) or resample coarser "
-                           "(preprocess.resample.target_spacing_mm)" +
-                           (e.assemble_mb >= e.peak_mb() ? std::string(", or cap the assemble stage's mask grid lower "
-                                                                       "(assemble.mask_max_mvoxels)")
-                                                         : std::string()));
+  throw ResourceLimitError(
+      exam + " would need an estimated " + mib(e.peak_mb()) + " (" + e.describe() + "; " +
+      std::to_string(e.exam_voxels) + " exam voxels, " + std::to_string(e.work_voxels) +
+      " work voxels) but the memory budget is " + budget_text(limits, budget) +
+      "; crop tighter (preprocess.crop.margin_mm) or resample coarser "
+      "(preprocess.resample.target_spacing_mm)" +
+      (e.assemble_mb < e.peak_mb() ? std::string()
+       : e.mask_grid_max_voxels > 0
+           ? std::string(", or cap the assemble stage's mask grid lower (assemble.mask_max_mvoxels)")
+           : std::string(", or cap the assemble stage's mask grid (assemble.mask_max_mvoxels)")));
 }
 
 RunWatchdog::RunWatchdog(const LimitsOptions& limits, const std::atomic<bool>* caller_cancel,

@@ -24,6 +24,7 @@ double memory_budget_mb(const LimitsOptions& limits);
 struct MemoryEstimate {
   std::int64_t exam_voxels = 0;
   std::int64_t work_voxels = 0;  //!< upper bound: the whole exam resampled to the work spacing (no crop)
+  std::int64_t mask_grid_max_voxels = 0;  //!< the assemble stage's mask grid cap the estimate assumed (0 = none)
   double ingest_mb = 0, preprocess_mb = 0, segment_mb = 0, assemble_mb = 0, tetrahedralize_mb = 0;
   double peak_mb() const;
   std::string describe() const;  //!< "ingest 120, preprocess 400, ... MiB"
@@ -32,8 +33,7 @@ struct MemoryEstimate {
 //! `stored_bytes` per voxel as stored in the file (2 for int16); `work_voxels` the voxels of the work volume (the
 //! region of interest at the work spacing: work_voxels_estimate before preprocess, the real count after it);
 //! `mask_grid_max_voxels` the cap of the assemble stage's mask-fallback grid (assemble.mask_max_mvoxels; 0 = none),
-//! which bounds that stage's estimate whatever the work volume (the organ's box at half a voxel is at most 8 work
-//! voxels' worth per work voxel, and at most the cap).
+//! which bounds that stage's estimate whatever the work volume (without a cap it is counted per work voxel).
 MemoryEstimate estimate_run_memory(const Grid& exam_grid, int stored_bytes, std::int64_t work_voxels,
                                    std::int64_t mask_grid_max_voxels);
 

@@ -321,6 +321,9 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                               const AssembleOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   if (meshes.empty()) throw InvalidInput("assemble_organ: organ '" + organ + "' has no partial mesh");
+  if (options.mask_max_mvoxels != 0.0 && !(options.mask_max_mvoxels >= 1.0))
+    throw ConfigError("assemble.mask_max_mvoxels is " + std::to_string(options.mask_max_mvoxels) +
+                      ": 0 (no limit) or at least 1 (million voxels)");
   AssembleResult r;
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     const PartialMesh& p = meshes[m];

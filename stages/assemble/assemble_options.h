@@ -82,8 +82,9 @@ struct AssembleOptions {
   bool try_mask_surface = true;
   double mask_voxel_rel = 0.5;
   //! Mask fallback: the grid holds at most this many million voxels; a larger organ box (a fine exam: a liver on a
-  //! 0.8 mm CT gives about 150 M at half a voxel) gets a coarser grid spacing instead, so the fallback's memory
-  //! (about 35-45 bytes per grid voxel) and time stay bounded whatever the exam's resolution. 0 = no limit.
+  //! 0.8 mm CT needs about 114 M at half a voxel) gets a coarser grid spacing instead, so the fallback's memory
+  //! (about 30-35 bytes per grid voxel, whole process) and time stay bounded whatever the exam's resolution.
+  //! 0 = no limit; otherwise at least 1.
   double mask_max_mvoxels = 100.0;
   double mask_seam_gap_voxels = 3.0;
   double mask_closing_voxels = 1.5;
@@ -141,7 +142,7 @@ struct AssembleOptions {
                  "last fallback: mesh the surface of the union mask when stitching and the union fail"),
             real("mask_voxel_rel", mask_voxel_rel, 0.05, 10.0, "", "mask fallback grid spacing, fraction of a voxel"),
             real("mask_max_mvoxels", mask_max_mvoxels, 0.0, 100000.0, "M voxels",
-                 "mask fallback: largest grid; a larger organ box gets a coarser spacing; 0 = no limit"),
+                 "mask fallback: largest grid (0 = no limit, else >= 1); a larger organ box gets a coarser spacing"),
             real("mask_seam_gap_voxels", mask_seam_gap_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: gaps up to this wide between two meshes are filled"),
             real("mask_seam_anchor_voxels", mask_seam_anchor_voxels, -1.0, 100.0, "voxels",

@@ -263,6 +263,11 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   // The grid: the meshes' box plus a margin for the blur and the largest closing, at voxel_mm, or coarser when that
   // holds more than max_grid_voxels (the margin, partly in voxels, grows with the voxel: the count is recomputed).
   const double closing_max = *std::max_element(closings.begin(), closings.end());
+  // As the voxel grows the count falls toward the margin's own share, (floor(2 k) + 2)^3 with k its voxels.
+  const double smallest = std::pow(std::floor(2.0 * (3.0 + 3.0 * o.blur_sigma_voxels)) + 2.0, 3.0);
+  if (o.max_grid_voxels > 0 && static_cast<double>(o.max_grid_voxels) < smallest)
+    throw InvalidInput("surface_from_union_mask: no grid spacing fits " + std::to_string(o.max_grid_voxels) +
+                       " voxels (the margin alone needs " + std::to_string(static_cast<std::int64_t>(smallest)) + ")");
   double h = o.voxel_mm, margin = 0.0;
   Grid grid;
   for (int attempt = 0;; ++attempt) {
@@ -275,10 +280,12 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     const double count =
         static_cast<double>(grid.size[0]) * static_cast<double>(grid.size[1]) * static_cast<double>(grid.size[2]);
     if (o.max_grid_voxels == 0 || count <= static_cast<double>(o.max_grid_voxels)) break;
-    if (attempt == 100)
+    // Steps of at least 1 % cross the plateaus of the rounded sizes; a cap just above the margin's share may still
+    // not be reached in 1000 of them.
+    if (attempt == 1000 || !std::isfinite(h))
       throw InvalidInput("surface_from_union_mask: no grid spacing fits " + std::to_string(o.max_grid_voxels) +
                          " voxels");
-    h *= std::max(1.001, std::cbrt(count / static_cast<double>(o.max_grid_voxels)));
+    h *= std::max(1.01, std::cbrt(count / static_cast<double>(o.max_grid_voxels)));
   }
   const bool anchored = o.seam_anchor_mm >= 0.0 && meshes.size() > 1;
   // The union masks to choose from, in order: the contact bridges and / or the dilation fill.

@@ -59,9 +59,9 @@ struct MaskSurfaceResult {
   std::vector<std::pair<double, std::int64_t>> screened_out;
 };
 
-//! The union mask of one set of partial meshes and its dilation distance, kept between surface_from_union_mask calls
-//! that land on the same grid with the same seam fill (the assemble stage tries several closings in turn). One cache
-//! serves one set of meshes: the caller must not pass it with other meshes.
+//! The union mask of one set of partial meshes and its dilations (DilationLevels), kept between surface_from_union_mask
+//! calls that land on the same grid with the same seam fill (the assemble stage tries several closings in turn). One
+//! cache serves one set of meshes: the caller must not pass it with other meshes.
 struct UnionMaskCache {
   struct Entry;
   struct Scratch;
@@ -71,9 +71,9 @@ struct UnionMaskCache {
   std::shared_ptr<Scratch> scratch;
 };
 
-//! \throw psm::InvalidInput (no meshes, bad options), psm::TopologyError when the mask is empty or the mesher
-//! yields no closed surface. With `cache`, the union mask and its distance transform come from it when its grid and
-//! seam fill match (the same surface as without), and are stored in it otherwise.
+//! \throw psm::InvalidInput (no meshes, bad options, a max_grid_voxels that no spacing meets), psm::TopologyError
+//! when the mask is empty or the mesher yields no closed surface. With `cache`, the union mask and its dilations come
+//! from it when its grid and seam fill match (the same surface as without), and are stored in it otherwise.
 MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes, const MaskSurfaceOptions& options,
                                           UnionMaskCache* cache = nullptr);
 

@@ -156,7 +156,7 @@ DilationLevels dilation_levels(const Mask& m, std::vector<double> radii_mm, Imag
     const double d = work.voxels[i];
     // Squares of ascending radii ascend, so the first radius that reaches the voxel is found by a binary search.
     out.level[i] =
-        d > r2.back() ? none : static_cast<std::uint8_t>(std::lower_bound(r2.begin(), r2.end(), d) - r2.begin());
+        !(d <= r2.back()) ? none : static_cast<std::uint8_t>(std::lower_bound(r2.begin(), r2.end(), d) - r2.begin());
   }
   out.radii_mm = std::move(radii_mm);
   return out;
@@ -169,6 +169,9 @@ void close_and_fill(Mask& m, double r_mm, const DilationLevels* levels, VoxelScr
     outside.grid = m.grid;
     outside.voxels.resize(m.voxels.size());
     if (const int c = levels ? levels->index_of(r_mm) : -1; c >= 0) {
+      if (levels->level.size() != m.voxels.size())
+        throw InvalidInput("close_and_fill: " + std::to_string(levels->level.size()) + " dilation levels for " +
+                           std::to_string(m.voxels.size()) + " voxels");
       for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = levels->level[i] <= c ? 0 : 1;
     } else {
       squared_distance_transform_mm2(m, scratch.d_out);

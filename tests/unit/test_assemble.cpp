@@ -691,6 +691,9 @@ TEST_CASE("assemble: the union mask's grid cap coarsens the spacing to fit and k
   CHECK(coarse.surface.triangles.size() < fine.surface.triangles.size());
   o.max_grid_voxels = -1;
   CHECK_THROWS_AS(surface_from_union_mask(parts, o), InvalidInput);
+  AssembleOptions tiny;
+  tiny.mask_max_mvoxels = 0.5;  // would round to a few hundred thousand voxels: refused as an option
+  CHECK_THROWS_WITH(assemble_organ(parts, "two", tiny), Catch::Contains("0 (no limit) or at least 1"));
   o.max_grid_voxels = 10;  // no spacing fits: the margin alone needs more
   CHECK_THROWS_WITH(surface_from_union_mask(parts, o), Catch::Contains("no grid spacing fits 10 voxels"));
 }
@@ -772,14 +775,57 @@ TEST_CASE("assemble: dilation levels give the distance transform's dilations and
   }
   CHECK(reached_by_largest > m.voxels.size() / 2);
   CHECK(reached_by_largest < m.voxels.size());  // some voxel is beyond every radius: level 4
-  // close_and_fill with the levels equals close_and_fill with its own transform, for listed and unlisted radii.
+  // close_and_fill with the levels, and without them (its own transform), against a closing built here: the
+  // dilation from this test's transform, the erosion from the transform of its complement, then every background
+  // voxel not 6-connected to the border filled. 2.25 mm is not among the levels' radii.
+  auto reference = [&](double r) {
+    Mask outside(g, 0);
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) outside.voxels[i] = d2.voxels[i] <= r * r ? 0 : 1;
+    const Image<double> d_out = squared_distance_transform_mm2(outside);
+    Mask closed(g, 0);
+    for (std::size_t i = 0; i < m.voxels.size(); ++i) closed.voxels[i] = d_out.voxels[i] > r * r ? 1 : 0;
+    std::vector<std::uint8_t> reached(m.voxels.size(), 0);
+    std::vector<Index3> stack;
+    for (std::int64_t k = 0; k < g.size[2]; ++k)
+      for (std::int64_t j = 0; j < g.size[1]; ++j)
+        for (std::int64_t i = 0; i < g.size[0]; ++i)
+          if (i == 0 || j == 0 || k == 0 || i == g.size[0] - 1 || j == g.size[1] - 1 || k == g.size[2] - 1)
+            stack.push_back({i, j, k});
+    while (!stack.empty()) {
+      const Index3 p = stack.back();
+      stack.pop_back();
+      if (p[0] < 0 || p[1] < 0 || p[2] < 0 || p[0] >= g.size[0] || p[1] >= g.size[1] || p[2] >= g.size[2]) continue;
+      const std::size_t l = closed.linear(p[0], p[1], p[2]);
+      if (closed.voxels[l] || reached[l]) continue;
+      reached[l] = 1;
+      for (int a = 0; a < 3; ++a)
+        for (const int s : {-1, 1}) {
+          Index3 q = p;
+          q[a] += s;
+          stack.push_back(q);
+        }
+    }
+    for (std::size_t l = 0; l < reached.size(); ++l)
+      if (!reached[l]) closed.voxels[l] = 1;
+    return closed;
+  };
   VoxelScratch scratch;
+  int changed = 0;
   for (const double r : {0.45, 1.35, 1.8, 2.25}) {
+    INFO("radius " << r);
+    const Mask want = reference(r);
     Mask a = m, b = m;
     close_and_fill(a, r, &levels, scratch);
     close_and_fill(b, r, nullptr, scratch);
-    CHECK(a.voxels == b.voxels);
+    CHECK(a.voxels == want.voxels);
+    CHECK(b.voxels == want.voxels);
+    changed += want.voxels != m.voxels;
   }
+  CHECK(changed >= 2);  // the larger closings join neighbouring voxels
+  DilationLevels wrong = levels;
+  wrong.level.pop_back();
+  Mask c = m;
+  CHECK_THROWS_AS(close_and_fill(c, 1.35, &wrong, scratch), InvalidInput);
   std::vector<double> many;
   for (int i = 1; i <= 255; ++i) many.push_back(0.01 * i);
   const DilationLevels none = dilation_levels(m, many, work);  // more than a byte holds: no levels

@@ -93,6 +93,12 @@ TEST_CASE("an estimate over the budget is refused with the figures and the flag 
                                Catch::Contains("--max-memory") && Catch::Contains("1000 MiB") &&
                                Catch::Contains("assemble.mask_max_mvoxels"));  // assemble is the peak here
   }
+  try {  // without a cap the hint is to set one
+    check_memory_estimate(estimate_run_memory(mr_grid(), 2, 10561536, 0), limits, "x");
+    FAIL("not refused");
+  } catch (const ResourceLimitError& err) {
+    CHECK_THAT(err.what(), Catch::Contains("or cap the assemble stage's mask grid (assemble.mask_max_mvoxels)"));
+  }
   limits.max_memory_mb = 1e6;
   CHECK_NOTHROW(check_memory_estimate(e, limits, "x"));
   limits.max_memory_mb = 0.0;  // the default: 75 % of physical memory
