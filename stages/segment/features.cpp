@@ -121,7 +121,8 @@ GmmFit fit_gmm(const std::vector<double>& samples, int k, const FeatureOptions& 
   double var_all = 0.0;
   for (double x : samples) var_all += (x - mean_all) * (x - mean_all);
   var_all /= static_cast<double>(n);
-  const double var_floor = std::max(1e-6, options.gmm_variance_floor_rel * var_all);
+  // Relative only, so that a * I + b fits the mixture of I (all samples equal: any positive floor does).
+  const double var_floor = var_all > 0.0 ? options.gmm_variance_floor_rel * var_all : 1.0;
 
   // Deterministic initialisation: component c takes the c-th quantile slab of the sorted samples.
   GmmFit fit;

@@ -35,7 +35,7 @@ struct FeatureOptions {
   int gmm_max_iterations = 200;
   //! EM stops when the mean per-sample log-likelihood improves by less than this (nats).
   double gmm_tolerance = 1e-8;
-  //! Variances are floored at this fraction of the sample variance (and at 1e-6 absolute).
+  //! Variances are floored at this fraction of the sample variance (relative only: a * I + b fits as I does).
   double gmm_variance_floor_rel = 1e-4;
   //! EM runs on at most this many samples (a deterministic regular subsample when there are more).
   int gmm_max_samples = 250000;

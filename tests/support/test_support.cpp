@@ -49,6 +49,12 @@ std::int64_t count_set(const Mask& mask) {
   return n;
 }
 
+Volume affine_intensities(const Volume& volume, double scale, double offset) {
+  Volume out = volume;
+  for (float& v : out.voxels) v = static_cast<float>(scale * static_cast<double>(v) + offset);
+  return out;
+}
+
 Mat3 rotation(Vec3 axis, double angle_rad) {
   const Vec3 u = (1.0 / norm(axis)) * axis;
   const double c = std::cos(angle_rad), s = std::sin(angle_rad), t = 1.0 - c;

@@ -57,6 +57,10 @@ double signed_volume(const std::vector<Vec3>& vertices, const std::vector<std::a
 //! Number of non-zero voxels.
 std::int64_t count_set(const Mask& mask);
 
+//! The volume stored as scale * intensity + offset (in float, as an exam would hold it): psmesh must not depend on
+//! the intensity units (MR has none).
+Volume affine_intensities(const Volume& volume, double scale, double offset);
+
 //! Rotation by `angle_rad` about `axis` (normalised here), right-handed (Rodrigues).
 Mat3 rotation(Vec3 axis, double angle_rad);
 

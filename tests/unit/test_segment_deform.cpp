@@ -4,9 +4,10 @@
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
-#include <iostream>
 #include <cstdlib>
 #include <functional>
+#include <iostream>
+#include <limits>
 #include <map>
 
 #include "pipeline/errors.h"
@@ -18,6 +19,7 @@
 #include "stages/segment/segment_stage.h"
 #include "support/cgal_oracle.h"
 #include "support/synthetic_volumes.h"
+#include "support/test_support.h"
 
 using namespace psm;
 
@@ -109,6 +111,45 @@ TEST_CASE("deform: every synthetic fixture converges, stays intersection-free an
       CHECK(check.between_violations == 0);
       CHECK(m.dice >= expect.at(name).dice_min);
       CHECK(m.assd_mm <= expect.at(name).assd_max_mm);
+    }
+  }
+}
+
+TEST_CASE("deform: a fixture stored as a * I + b segments as I (intensities have no fixed units)",
+          "[segment][deform]") {
+  // MR intensities are arbitrary and exams come scaled and shifted. The automatic radii, the feature window and the
+  // result must follow the intensities, not their units. Stored as 1000 + 0.001 x I (organ 1000.1, noise 0.005) the
+  // automatic radius used a floor of 1e-3 of the median (1.0, 200 noise sigmas): every sphere took the largest radius,
+  // and on MR03 the liver's Dice fell from 0.79 to 0.24. (1000 + 0.001 x I is beyond float: one step of the stored
+  // values is 0.06 units of I, and the homogeneity test of a shell on the verge flips.)
+  for (const std::string& name : test::synthetic_volume_names()) {
+    DYNAMIC_SECTION(name) {
+      const test::SyntheticVolume raw = test::make_synthetic_volume(name);
+      const DeformResult ref = [&] {
+        test::SyntheticVolume f = raw;
+        smooth_anisotropic(f.volume, SmoothOptions{});
+        return deform(f.volume, seeds_of(f), 1, test_options());
+      }();
+      const double ref_dice = compare_masks(mask_of(ref, raw.truth.grid), raw.truth).dice;
+      for (const auto& [a, b] : std::vector<std::pair<double, double>>{{0.01, 1000.0}, {40.0, -2000.0}}) {
+        INFO("scale " << a << ", offset " << b);
+        Volume v = test::affine_intensities(raw.volume, a, b);
+        smooth_anisotropic(v, SmoothOptions{});
+        const DeformResult r = deform(v, seeds_of(raw), 1, test_options());
+        for (std::size_t m = 0; m < r.meshes.size(); ++m)
+          CHECK(r.meshes[m].initial_radius_mm == Approx(ref.meshes[m].initial_radius_mm).epsilon(1e-9));
+        const IntensityWindow w = r.feature_models[0].percentile, w0 = ref.feature_models[0].percentile;
+        // Up to 4 float roundings of the stored values (about 1000: 6e-3 units of I at a = 0.01), and 1e-3 of the
+        // width.
+        const double stored_ulp = (std::abs(b) + std::abs(a) * 200.0) * std::numeric_limits<float>::epsilon() / a;
+        const double tol = 1e-3 * (w0.hi - w0.lo) + 4.0 * stored_ulp;
+        CHECK(std::abs((w.lo - b) / a - w0.lo) < tol);
+        CHECK(std::abs((w.hi - b) / a - w0.hi) < tol);
+        // The deformation amplifies float rounding (the guard's decisions), so the meshes are not bit-identical.
+        const Mask mask = mask_of(r, raw.truth.grid);
+        CHECK(compare_masks(mask, mask_of(ref, raw.truth.grid)).dice > 0.99);
+        CHECK(compare_masks(mask, raw.truth).dice == Approx(ref_dice).margin(0.005));
+      }
     }
   }
 }
