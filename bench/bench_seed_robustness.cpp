@@ -86,33 +86,28 @@ Score segment(const fs::path& image, const fs::path& seeds, const fs::path& out,
 
 int main(int argc, char** argv) {
   psm::tune_allocator();  // as psmesh main() does
-  fs::path data = PSMESH_DATA_DIR;
-  std::string organ = "liver", json_out;
-  std::vector<std::string> sets;
+  bench::CaseArgs args;
+  std::string json_out;
   int trials = 6;
   double radius_mm = 8.0;
   unsigned rng_seed = 1;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--organ" && i + 1 < argc)
-      organ = argv[++i];
-    else if (a == "--set" && i + 1 < argc)
-      sets.push_back(argv[++i]);
-    else if (a == "--json" && i + 1 < argc)
-      json_out = argv[++i];
-    else if (a == "--trials" && i + 1 < argc)
-      trials = std::atoi(argv[++i]);
-    else if (a == "--radius-mm" && i + 1 < argc)
-      radius_mm = std::atof(argv[++i]);
-    else if (a == "--seed" && i + 1 < argc)
-      rng_seed = static_cast<unsigned>(std::atol(argv[++i]));
+  const auto own = [&](const std::string& flag, const char* value) {
+    if (flag == "--json")
+      json_out = value;
+    else if (flag == "--trials")
+      trials = std::max(0, std::atoi(value));
+    else if (flag == "--radius-mm")
+      radius_mm = std::atof(value);
+    else if (flag == "--seed")
+      rng_seed = static_cast<unsigned>(std::atol(value));
     else
-      data = a;
-  }
-  if (!fs::exists(data / "README.md")) {
-    std::cerr << "bench_seed_robustness: no evaluation data at " << data << "\n";
-    return 2;
-  }
+      return false;
+    return true;
+  };
+  if (!bench::parse_case_args(argc, argv, PSMESH_DATA_DIR, "bench_seed_robustness", args, own)) return 2;
+  const fs::path& data = args.data;
+  const std::string& organ = args.organ;
+  const std::vector<std::string>& sets = args.sets;
   const fs::path work = fs::temp_directory_path() / ("psmesh_bench_seeds_" + std::to_string(::getpid()));
   fs::create_directories(work);
   std::cout << "seeds moved by up to " << radius_mm << " mm in the slice plane, inside the ground truth; " << trials

@@ -34,20 +34,17 @@ using bench::shell_quote;
 
 int main(int argc, char** argv) {
   psm::tune_allocator();  // as psmesh main() does
-  fs::path data = PSMESH_DATA_DIR;
-  std::string organ = "liver", json_out;
-  std::vector<std::string> sets;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--organ" && i + 1 < argc) organ = argv[++i];
-    else if (a == "--set" && i + 1 < argc) sets.push_back(argv[++i]);
-    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
-    else data = a;
-  }
-  if (!fs::exists(data / "README.md")) {
-    std::cerr << "bench_segment_cases: no evaluation data at " << data << "\n";
-    return 2;
-  }
+  bench::CaseArgs args;
+  std::string json_out;
+  const auto own = [&](const std::string& flag, const char* value) {
+    if (flag != "--json") return false;
+    json_out = value;
+    return true;
+  };
+  if (!bench::parse_case_args(argc, argv, PSMESH_DATA_DIR, "bench_segment_cases", args, own)) return 2;
+  const fs::path& data = args.data;
+  const std::string& organ = args.organ;
+  const std::vector<std::string>& sets = args.sets;
   const std::vector<fs::path> cases = bench::cases_with_organ(data, organ);
   const fs::path work = fs::temp_directory_path() / ("psmesh_bench_segment_" + std::to_string(::getpid()));
   fs::create_directories(work);

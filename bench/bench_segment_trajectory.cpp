@@ -37,29 +37,24 @@ bool starts_with(const std::string& s, const std::string& prefix) { return s.rfi
 }  // namespace
 
 int main(int argc, char** argv) {
-  fs::path data = PSMESH_DATA_DIR;
-  std::string organ = "liver", csv_out, only;
+  bench::CaseArgs args;
+  std::string csv_out, only;
   int every = 10;
-  std::vector<std::string> sets;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--organ" && i + 1 < argc)
-      organ = argv[++i];
-    else if (a == "--case" && i + 1 < argc)
-      only = argv[++i];
-    else if (a == "--every" && i + 1 < argc)
-      every = std::max(1, std::atoi(argv[++i]));
-    else if (a == "--set" && i + 1 < argc)
-      sets.push_back(argv[++i]);
-    else if (a == "--csv" && i + 1 < argc)
-      csv_out = argv[++i];
+  const auto own = [&](const std::string& flag, const char* value) {
+    if (flag == "--case")
+      only = value;
+    else if (flag == "--every")
+      every = std::max(1, std::atoi(value));
+    else if (flag == "--csv")
+      csv_out = value;
     else
-      data = a;
-  }
-  if (!fs::exists(data / "README.md")) {
-    std::cerr << "bench_segment_trajectory: no evaluation data at " << data << "\n";
-    return 2;
-  }
+      return false;
+    return true;
+  };
+  if (!bench::parse_case_args(argc, argv, PSMESH_DATA_DIR, "bench_segment_trajectory", args, own)) return 2;
+  const fs::path& data = args.data;
+  const std::string& organ = args.organ;
+  const std::vector<std::string>& sets = args.sets;
   const std::vector<fs::path> cases = bench::cases_with_organ(data, organ, only);
   const fs::path work = fs::temp_directory_path() / ("psmesh_bench_trajectory_" + std::to_string(::getpid()));
   fs::create_directories(work);

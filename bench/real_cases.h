@@ -1,8 +1,11 @@
 #pragma once
 // Shared by the benchmarks that run the psmesh CLI on the real cases of ../shared/data (bench_segment_cases,
-// bench_segment_trajectory): which case folders hold an organ with its ground truth and seeds, and shell quoting.
+// bench_segment_trajectory, bench_seed_robustness): their common arguments, which case folders hold an organ with its
+// ground truth and seeds, and shell quoting.
 #include <algorithm>
 #include <filesystem>
+#include <functional>
+#include <iostream>
 #include <string>
 #include <vector>
 
@@ -23,6 +26,35 @@ inline std::vector<std::filesystem::path> cases_with_organ(const std::filesystem
       cases.push_back(e.path());
   std::sort(cases.begin(), cases.end());
   return cases;
+}
+
+//! The arguments every real-case benchmark takes: [DATA_DIR] [--organ ORGAN] [--set group.key=value ...].
+struct CaseArgs {
+  std::filesystem::path data;
+  std::string organ = "liver";
+  std::vector<std::string> sets;
+};
+
+//! Parses argv into CaseArgs (data defaults to `default_data`); a flag with a value that is not one of them goes to
+//! `own(flag, value)`, which returns whether it took it. Returns false, with a message naming `name`, when the data
+//! folder has no README.md.
+inline bool parse_case_args(int argc, char** argv, const std::filesystem::path& default_data, const char* name,
+                            CaseArgs& args, const std::function<bool(const std::string&, const char*)>& own = {}) {
+  args.data = default_data;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--organ" && i + 1 < argc)
+      args.organ = argv[++i];
+    else if (a == "--set" && i + 1 < argc)
+      args.sets.push_back(argv[++i]);
+    else if (i + 1 < argc && own && own(a, argv[i + 1]))
+      ++i;
+    else
+      args.data = a;
+  }
+  if (std::filesystem::exists(args.data / "README.md")) return true;
+  std::cerr << name << ": no evaluation data at " << args.data << "\n";
+  return false;
 }
 
 }  // namespace psm::bench
