@@ -20,7 +20,8 @@ std::string number_text(double v) {
 std::string Param::range_text() const {
   switch (kind) {
     case ParamKind::Real:
-    case ParamKind::Integer: return "[" + number_text(min) + ", " + number_text(max) + "]";
+    case ParamKind::Integer:
+      return (zero_allowed && min > 0.0 ? "0 or [" : "[") + number_text(min) + ", " + number_text(max) + "]";
     case ParamKind::Boolean: return "true or false";
     case ParamKind::Text: return "any text";
     case ParamKind::Choice: {
@@ -47,7 +48,7 @@ void Param::set(const nlohmann::json& value, const std::string& full_key) const 
       const double v = value.get<double>();
       if (!std::isfinite(v)) fail("not finite");
       if (kind == ParamKind::Integer && !value.is_number_integer() && std::floor(v) != v) fail("not a whole number");
-      if (v < min || v > max) fail("out of range");
+      if ((v < min || v > max) && !(zero_allowed && v == 0.0)) fail("out of range");
       break;
     }
     case ParamKind::Boolean:
@@ -91,6 +92,11 @@ void Param::set_from_string(const std::string& t, const std::string& full_key) c
     case ParamKind::Choice: value = t; break;
   }
   set(value, full_key);
+}
+
+Param or_zero(Param p) {
+  p.zero_allowed = true;
+  return p;
 }
 
 Param real(std::string key, double& ref, double min, double max, std::string unit, std::string doc) {

@@ -26,6 +26,8 @@ struct Param {
   std::string doc;
   double min = -std::numeric_limits<double>::infinity();  //!< inclusive, Real/Integer only
   double max = std::numeric_limits<double>::infinity();
+  //! Real/Integer: 0 is accepted although it lies below min (a parameter where 0 means "off" or "no limit").
+  bool zero_allowed = false;
   std::vector<std::string> choices;  //!< Choice only
   std::function<nlohmann::json()> get;
   std::function<void(const nlohmann::json&)> set_unchecked;  //!< value already type- and range-checked
@@ -34,13 +36,15 @@ struct Param {
   void set(const nlohmann::json& value, const std::string& full_key) const;
   //! Parses a command-line string ("0.5", "true", "gmm") for this parameter's kind, then set().
   void set_from_string(const std::string& text, const std::string& full_key) const;
-  std::string range_text() const;  //!< "[0, 10]" or "one of: a, b"
+  std::string range_text() const;  //!< "[0, 10]", "0 or [1, 10]" or "one of: a, b"
 };
 
 Param real(std::string key, double& ref, double min, double max, std::string unit, std::string doc);
 Param integer(std::string key, int& ref, int min, int max, std::string unit, std::string doc);
 Param flag(std::string key, bool& ref, std::string doc);
 Param text(std::string key, std::string& ref, std::string doc);
+//! `p` accepting 0 besides its range (Param::zero_allowed): or_zero(real("cap", cap, 1.0, 100.0, ...)).
+Param or_zero(Param p);
 
 //! An enum parameter. `names` pairs each enumerator with its spelling in config files and on the command line.
 template <class E>

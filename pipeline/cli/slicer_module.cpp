@@ -108,7 +108,8 @@ void key_parameter_element(std::ostringstream& s, const KeyParameter& k) {
     case ParamKind::Integer: {
       tag = p.kind == ParamKind::Real ? "double" : "integer";
       extra = "      <constraints>\n";
-      if (std::isfinite(p.min)) extra += "        <minimum>" + number_text(p.min) + "</minimum>\n";
+      const double min = p.zero_allowed ? std::min(0.0, p.min) : p.min;  // the GUI cannot say "0 or [min, max]"
+      if (std::isfinite(min)) extra += "        <minimum>" + number_text(min) + "</minimum>\n";
       const double max = k.gui_max ? std::min(*k.gui_max, p.max) : p.max;
       if (std::isfinite(max)) extra += "        <maximum>" + number_text(max) + "</maximum>\n";
       extra += "        <step>" + number_text(k.step) + "</step>\n      </constraints>\n";

@@ -18,7 +18,7 @@ TEST_CASE("every parameter has documentation, and numeric ones a range that hold
       REQUIRE(!p.doc.empty());
       if (p.kind == ParamKind::Real || p.kind == ParamKind::Integer) {
         const double v = p.get().get<double>();
-        REQUIRE(v >= p.min);
+        REQUIRE((v >= p.min || (p.zero_allowed && v == 0.0)));
         REQUIRE(v <= p.max);
       }
       REQUIRE_NOTHROW(p.set(p.get(), g.name + "." + p.key));  // the default validates
@@ -62,6 +62,16 @@ TEST_CASE("config errors name the parameter, the value and the allowed range", "
                                         "file x"),
                       Catch::Contains("file x") && Catch::Contains("not a number"));
   REQUIRE_THROWS_AS(apply_override(c, "no-equals-sign"), ConfigError);
+  // A parameter where 0 means "no limit" and anything else must reach its minimum: refused when the configuration is
+  // read, not when the assemble stage starts after the stages before it have run.
+  REQUIRE_THROWS_WITH(
+      apply_override(c, "assemble.mask_max_mvoxels=0.5"),
+      Catch::Contains("'assemble.mask_max_mvoxels' = 0.5: out of range") && Catch::Contains("0 or [1, 100000]"));
+  REQUIRE_NOTHROW(apply_override(c, "assemble.mask_max_mvoxels=0"));
+  REQUIRE(c.assemble.mask_max_mvoxels == 0.0);
+  REQUIRE_NOTHROW(apply_override(c, "assemble.mask_max_mvoxels=1"));
+  REQUIRE_THROWS_WITH(apply_override(c, "assemble.mask_max_mvoxels=-1"), Catch::Contains("out of range"));
+  c.assemble.mask_max_mvoxels = AssembleOptions{}.mask_max_mvoxels;
   REQUIRE(c.preprocess.smooth.iterations == SmoothOptions{}.iterations);  // failed overrides changed nothing
   const auto dir = test::fresh_dir("config-bad");
   std::ofstream(dir / "bad.json") << "{not json";
