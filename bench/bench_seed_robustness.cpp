@@ -77,7 +77,11 @@ Score segment(const fs::path& image, const fs::path& seeds, const fs::path& out,
                     shell_quote(seeds.string()) + " -o " + shell_quote(out.string()) +
                     " --progress none --set output.write_work_volume=false";
   for (const auto& s : sets) cmd += " --set " + shell_quote(s);
-  if (std::system((cmd + " 2>" + shell_quote(err.string())).c_str()) != 0) return {};
+  if (const int rc = std::system((cmd + " 2>" + shell_quote(err.string())).c_str()); rc != 0) {
+    std::ifstream text(err);
+    std::cerr << "psmesh segment --seeds " << seeds << " failed (" << rc << "): " << text.rdbuf() << "\n";
+    return {};
+  }
   const SegmentationMetrics m = compare_masks(read_mask(out / (organ + "_mask.nii.gz")), truth);
   return {true, m.dice, m.assd_mm};
 }
@@ -120,7 +124,7 @@ int main(int argc, char** argv) {
   int cases_done = 0;
   for (const fs::path& c : bench::cases_with_organ(data, organ)) {
     const Mask truth = read_mask(c / (organ + ".nii.gz"));
-    const SeedSet own = read_markups_json(c / (organ + "_seeds.mrk.json"), organ);
+    const SeedSet own_seeds = read_markups_json(c / (organ + "_seeds.mrk.json"), organ);
     const fs::path err = work / "stderr.txt";
     const Score base =
         segment(c / "image.nii.gz", c / (organ + "_seeds.mrk.json"), work / "own", truth, organ, sets, err);
@@ -129,7 +133,7 @@ int main(int argc, char** argv) {
     for (int t = 0; t < trials; ++t) {
       const std::string n = std::to_string(t);
       const fs::path seeds = work / ("seeds_" + n + ".mrk.json"), out = work / ("trial_" + n);
-      write_markups_json(perturbed(own.at(0), truth, radius_mm, rng), seeds);
+      write_markups_json(perturbed(own_seeds.at(0), truth, radius_mm, rng), seeds);
       scores.push_back(segment(c / "image.nii.gz", seeds, out, truth, organ, sets, err));
     }
     double mean = 0.0, mean_assd = 0.0, lo = 1.0, hi = 0.0;
@@ -170,11 +174,11 @@ int main(int argc, char** argv) {
                    {"radius_mm", radius_mm},
                    {"failed", trials - ok},
                    {"dice", dice},
-                   {"mean_dice", mean},
-                   {"sd_dice", sd},
-                   {"min_dice", lo},
-                   {"max_dice", hi},
-                   {"mean_assd_mm", mean_assd}});
+                   {"mean_dice", ok > 0 ? nlohmann::json(mean) : nullptr},
+                   {"sd_dice", ok > 1 ? nlohmann::json(sd) : nullptr},
+                   {"min_dice", ok > 0 ? nlohmann::json(lo) : nullptr},
+                   {"max_dice", ok > 0 ? nlohmann::json(hi) : nullptr},
+                   {"mean_assd_mm", ok > 0 ? nlohmann::json(mean_assd) : nullptr}});
     if (ok > 0) {
       sum_mean += mean;
       sum_min += lo;

@@ -36,8 +36,8 @@ struct CaseArgs {
 };
 
 //! Parses argv into CaseArgs (data defaults to `default_data`); a flag with a value that is not one of them goes to
-//! `own(flag, value)`, which returns whether it took it. Returns false, with a message naming `name`, when the data
-//! folder has no README.md.
+//! `own(flag, value)`, which returns whether it took it. Returns false, with a message naming `name`, on an unknown
+//! --option and when the data folder has no README.md.
 inline bool parse_case_args(int argc, char** argv, const std::filesystem::path& default_data, const char* name,
                             CaseArgs& args, const std::function<bool(const std::string&, const char*)>& own = {}) {
   args.data = default_data;
@@ -49,7 +49,11 @@ inline bool parse_case_args(int argc, char** argv, const std::filesystem::path& 
       args.sets.push_back(argv[++i]);
     else if (i + 1 < argc && own && own(a, argv[i + 1]))
       ++i;
-    else
+    else if (a.rfind("--", 0) == 0) {
+      std::cerr << name << ": unknown option " << a << " (or it needs a value); see the comment at the top of " << name
+                << ".cpp\n";
+      return false;
+    } else
       args.data = a;
   }
   if (std::filesystem::exists(args.data / "README.md")) return true;

@@ -78,6 +78,9 @@ void validate_seeds(const SeedSet& seeds, const Exam& exam, const IngestOptions&
           std::ostringstream m;
           m << who << " is in air: mean intensity " << std::lround(mean) << " HU around it (below "
             << options.ct_air_threshold_hu << " HU, ingest.ct_air_threshold_hu)";
+          if (exam.info.modality_source == "intensity-heuristic")
+            m << "; the exam was taken for CT because its intensities go below -500: set ingest.modality=MR if it "
+                 "is not";
           throw InvalidSeeds(m.str());
         }
       }

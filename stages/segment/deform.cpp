@@ -317,30 +317,20 @@ double initial_radius_mm(const Volume& volume, const Vec3& seed_lps_mm, const Sp
   const double med = median_of(core);
   std::vector<double> dev(core.size());
   for (std::size_t i = 0; i < core.size(); ++i) dev[i] = std::abs(core[i] - med);
-  // The candidate shells, up to radius_max_mm or the first one leaving the volume.
-  std::vector<std::vector<double>> shells;
-  std::vector<double> shell_radii;
-  for (double r = o.radius_min_mm; r <= o.radius_max_mm + 1e-9; r += h) {
-    shells.push_back(shell(r));
-    shell_radii.push_back(r);
-    if (shells.back().empty()) break;
-  }
-  // A floor for (nearly) flat, noise-free neighbourhoods: 1e-3 of the intensity range of the core and the shells. It
-  // scales and shifts with the intensities, so an exam stored as a * I + b gives the radii of I; a floor relative to
-  // |median| did not (MR03 stored as 1000 + 0.01 x I: every radius 14.5 mm instead of 3.25-5.75, Dice 0.79 -> 0.24).
-  double lo = *std::min_element(core.begin(), core.end()), hi = *std::max_element(core.begin(), core.end());
-  for (const std::vector<double>& s : shells)
-    for (double v : s) {
-      lo = std::min(lo, v);
-      hi = std::max(hi, v);
-    }
-  const double sigma = std::max(1.4826 * median_of(dev), 1e-3 * (hi - lo));
+  // A floor for (nearly) flat, noise-free neighbourhoods: 1e-3 of the core's intensity range, and a few float roundings
+  // of its values. It scales and shifts with the intensities, so an exam stored as a * I + b gives the radii of I; a
+  // floor of 1e-3 of |median| did not (MR03 stored as 1000 + 0.01 x I: every radius 14.5 mm instead of 3.25-5.75, Dice
+  // 0.79 -> 0.24). The core only: a range over the outer shells would let bone or air 15 mm away outweigh the noise of
+  // a smoothed CT.
+  const auto [lo, hi] = std::minmax_element(core.begin(), core.end());
+  const double noise_floor = std::max(
+      1e-3 * (*hi - *lo), 8.0 * std::numeric_limits<float>::epsilon() * std::max(std::abs(*lo), std::abs(*hi)));
+  const double sigma = std::max(1.4826 * median_of(dev), noise_floor);
   const double tol = o.homogeneity_sigmas * sigma;
   double best = o.radius_min_mm;
-  for (std::size_t k = 0; k < shells.size(); ++k) {
-    const std::vector<double>& s = shells[k];
+  for (double r = o.radius_min_mm; r <= o.radius_max_mm + 1e-9; r += h) {
+    const auto s = shell(r);
     if (s.empty()) break;
-    const double r = shell_radii[k];
     const auto near = std::count_if(s.begin(), s.end(), [&](double v) { return std::abs(v - med) <= tol; });
     if (static_cast<double>(near) < o.homogeneity_fraction * static_cast<double>(s.size())) break;
     best = r;

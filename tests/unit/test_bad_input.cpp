@@ -218,6 +218,11 @@ TEST_CASE("bad input: seeds outside the volume", "[bad-input]") {
 
 TEST_CASE("bad input: seed in air", "[bad-input]") {
   expect_failure({fixture().exam.string(), "--seed", "organ:-21,-17,14"}, ExitCode::InvalidSeeds, "in air");
+  // The NIfTI exam says no modality: psmesh took it for CT by its intensities, and says how to correct that (an MR
+  // stored with a negative offset goes below -500 too).
+  expect_failure(
+      {fixture().exam.string(), "--seed", "organ:-21,-17,14"}, ExitCode::InvalidSeeds,
+      "the exam was taken for CT because its intensities go below -500: set ingest.modality=MR if it is not");
 }
 
 TEST_CASE("bad input: NaN seed and malformed seed argument", "[bad-input]") {

@@ -269,22 +269,28 @@ TEST_CASE("grow_roi_to_organ follows an organ past the ROI and stops at the exam
 }
 
 TEST_CASE("grow_roi_to_organ does not depend on the intensity units", "[preprocess]") {
-  // The organ inside the ROI: no growth, whatever the units. Stored as 1000 + 0.001 x I (organ 1000.1, background
-  // 1000, noise 0.004), the flood's former hair of 1e-4 of the values (0.2) took in the background, which touched every
-  // face of the ROI, and the ROI grew 4 times to the whole exam.
-  const Volume exam = box_organ({80, 64, 60}, {33, 24, 24}, {47, 36, 36});
-  const SeedSet seeds = one_organ({exam.grid.index_to_lps({40, 30, 30})});
+  // Stored as 1000 + 0.001 x I (organ 1000.1, background 1000, noise 0.004), the flood's former hair of 1e-4 of the
+  // values (0.2) took in the background, which touched every face of the ROI, and the ROI grew 4 times to the whole
+  // exam. An organ inside the ROI must not grow it, and one that reaches past it must grow it as for I.
   const CropOptions options{.margin_mm = 10.0, .max_growth_steps = 4};
-  const IndexBox roi = seed_roi(exam.grid, seeds, options.margin_mm);
+  const Volume inside = box_organ({80, 64, 60}, {33, 24, 24}, {47, 36, 36});
+  const Volume past = box_organ({80, 64, 60}, {5, 24, 24}, {80, 36, 36});
+  const SeedSet seeds = one_organ({inside.grid.index_to_lps({40, 30, 30})});
+  const IndexBox roi = seed_roi(inside.grid, seeds, options.margin_mm);
   for (const auto& [scale, offset] :
        std::vector<std::pair<double, double>>{{1, 0}, {0.001, 1000}, {100, -5e4}, {-1, 0}}) {
     INFO("scale " << scale << ", offset " << offset);
     int steps = -1;
-    const IndexBox grown =
-        grow_roi_to_organ(test::affine_intensities(exam, scale, offset), seeds, roi, options, &steps);
+    const IndexBox kept =
+        grow_roi_to_organ(test::affine_intensities(inside, scale, offset), seeds, roi, options, &steps);
     CHECK(steps == 0);
-    CHECK(grown.lo == roi.lo);
-    CHECK(grown.hi == roi.hi);
+    CHECK(kept.lo == roi.lo);
+    CHECK(kept.hi == roi.hi);
+    const IndexBox grown =
+        grow_roi_to_organ(test::affine_intensities(past, scale, offset), seeds, roi, options, &steps);
+    CHECK(steps == 3);
+    CHECK(grown.lo == Index3{0, 20, 20});
+    CHECK(grown.hi == Index3{80, 41, 41});
   }
 }
 

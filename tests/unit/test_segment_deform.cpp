@@ -118,8 +118,8 @@ TEST_CASE("deform: every synthetic fixture converges, stays intersection-free an
 TEST_CASE("deform: a fixture stored as a * I + b segments as I (intensities have no fixed units)",
           "[segment][deform]") {
   // MR intensities are arbitrary and exams come scaled and shifted. The automatic radii, the feature window and the
-  // result must follow the intensities, not their units. Stored as 1000 + 0.001 x I (organ 1000.1, noise 0.005) the
-  // automatic radius used a floor of 1e-3 of the median (1.0, 200 noise sigmas): every sphere took the largest radius,
+  // result must follow the intensities, not their units. Stored as 1000 + 0.01 x I (organ 1001, noise 0.05) the
+  // automatic radius used a floor of 1e-3 of the median (1.0, 20 noise sigmas): every sphere took the largest radius,
   // and on MR03 the liver's Dice fell from 0.79 to 0.24. (1000 + 0.001 x I is beyond float: one step of the stored
   // values is 0.06 units of I, and the homogeneity test of a shell on the verge flips.)
   for (const std::string& name : test::synthetic_volume_names()) {
@@ -136,6 +136,7 @@ TEST_CASE("deform: a fixture stored as a * I + b segments as I (intensities have
         Volume v = test::affine_intensities(raw.volume, a, b);
         smooth_anisotropic(v, SmoothOptions{});
         const DeformResult r = deform(v, seeds_of(raw), 1, test_options());
+        REQUIRE(r.meshes.size() == ref.meshes.size());
         for (std::size_t m = 0; m < r.meshes.size(); ++m)
           CHECK(r.meshes[m].initial_radius_mm == Approx(ref.meshes[m].initial_radius_mm).epsilon(1e-9));
         const IntensityWindow w = r.feature_models[0].percentile, w0 = ref.feature_models[0].percentile;
