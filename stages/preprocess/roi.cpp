@@ -122,7 +122,7 @@ Touch flood_organ(const Volume& exam, const OrganSeeds& organ, const IndexBox& r
     return samples[static_cast<std::size_t>(at)];
   };
   const float p5 = percentile(0.05), p95 = percentile(0.95);
-  // 10 % of the spread, plus a hair of float rounding (about 8 ulps of the values) so that the block means of a
+  // 10 % of the spread, plus a hair of float rounding (about 16 ulps of the values) so that the block means of a
   // perfectly flat organ stay inside. (A hair of 1e-4 of the values, as before, outweighed the spread of an exam stored
   // as 1000 + 0.001 x I, and the estimate flooded the whole exam.)
   const float widen = 0.1f * (p95 - p5) + 1e-6f * (std::abs(p5) + std::abs(p95)) + 1e-30f;
