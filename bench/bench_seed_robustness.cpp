@@ -73,10 +73,7 @@ struct Score {
 
 Score segment(const fs::path& image, const fs::path& seeds, const fs::path& out, const Mask& truth,
               const std::string& organ, const std::vector<std::string>& sets, const fs::path& err) {
-  std::string cmd = std::string(PSMESH_CLI_PATH) + " segment " + shell_quote(image.string()) + " --seeds " +
-                    shell_quote(seeds.string()) + " -o " + shell_quote(out.string()) +
-                    " --progress none --set output.write_work_volume=false";
-  for (const auto& s : sets) cmd += " --set " + shell_quote(s);
+  const std::string cmd = bench::segment_command(PSMESH_CLI_PATH, image, seeds, out, sets);
   if (const int rc = std::system((cmd + " 2>" + shell_quote(err.string())).c_str()); rc != 0) {
     std::ifstream text(err);
     std::cerr << "psmesh segment --seeds " << seeds << " failed (" << rc << "): " << text.rdbuf() << "\n";

@@ -54,10 +54,8 @@ int main(int argc, char** argv) {
             << std::setw(7) << "iters" << std::setw(10) << "deform s" << std::setw(9) << "total s" << "  features\n";
   for (const fs::path& c : cases) {
     const fs::path out = work / c.filename();
-    std::string cmd = std::string(PSMESH_CLI_PATH) + " segment " + shell_quote((c / "image.nii.gz").string()) + " --seeds " +
-                      shell_quote((c / (organ + "_seeds.mrk.json")).string()) + " -o " + shell_quote(out.string()) +
-                      " --progress none --set output.write_work_volume=false";
-    for (const auto& s : sets) cmd += " --set " + shell_quote(s);
+    const std::string cmd =
+        bench::segment_command(PSMESH_CLI_PATH, c / "image.nii.gz", c / (organ + "_seeds.mrk.json"), out, sets);
     const auto t0 = std::chrono::steady_clock::now();
     const int rc = std::system((cmd + " 2>" + shell_quote((work / "stderr.txt").string())).c_str());
     const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

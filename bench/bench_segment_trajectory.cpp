@@ -65,11 +65,10 @@ int main(int argc, char** argv) {
   }
   for (const fs::path& c : cases) {
     const fs::path out = work / c.filename();
-    std::string cmd = std::string(PSMESH_CLI_PATH) + " segment " + shell_quote((c / "image.nii.gz").string()) +
-                      " --seeds " + shell_quote((c / (organ + "_seeds.mrk.json")).string()) + " -o " +
-                      shell_quote(out.string()) +
-                      " --progress none --set output.write_work_volume=false --set output.dump_iterations=true";
-    for (const auto& s : sets) cmd += " --set " + shell_quote(s);
+    std::vector<std::string> dump_and_sets{"output.dump_iterations=true"};  // the user's --set after it, as before
+    dump_and_sets.insert(dump_and_sets.end(), sets.begin(), sets.end());
+    const std::string cmd = bench::segment_command(PSMESH_CLI_PATH, c / "image.nii.gz", c / (organ + "_seeds.mrk.json"),
+                                                   out, dump_and_sets);
     const int rc = std::system((cmd + " 2>" + shell_quote((work / "stderr.txt").string())).c_str());
     if (rc != 0) {
       std::ifstream err(work / "stderr.txt");

@@ -28,6 +28,17 @@ inline std::vector<std::filesystem::path> cases_with_organ(const std::filesystem
   return cases;
 }
 
+//! `cli segment IMAGE --seeds SEEDS -o OUT --progress none --set output.write_work_volume=false`, then `--set S` for
+//! each of `sets`: the command line every real-case benchmark runs.
+inline std::string segment_command(const std::string& cli, const std::filesystem::path& image,
+                                   const std::filesystem::path& seeds, const std::filesystem::path& out,
+                                   const std::vector<std::string>& sets) {
+  std::string cmd = cli + " segment " + shell_quote(image.string()) + " --seeds " + shell_quote(seeds.string()) +
+                    " -o " + shell_quote(out.string()) + " --progress none --set output.write_work_volume=false";
+  for (const auto& s : sets) cmd += " --set " + shell_quote(s);
+  return cmd;
+}
+
 //! The arguments every real-case benchmark takes: [DATA_DIR] [--organ ORGAN] [--set group.key=value ...].
 struct CaseArgs {
   std::filesystem::path data;
