@@ -12,8 +12,14 @@ namespace psm {
 
 namespace {
 
+// Index rounding tolerance, in voxels. NIfTI headers hold the origin and spacing in float32, so an exam read back
+// places its voxel centres (and seeds clicked on them) up to about 1e-5 voxel off the integers, and differently for
+// each storage order: with a hair of 1e-6 a seed on a voxel centre gained a voxel of ROI on one side only, and the
+// phantom stored as RAS instead of LPS segmented differently (meshes up to 5 mm apart).
+constexpr double kIndexHair = 1e-4;
+
 std::int64_t margin_voxels(double margin_mm, double spacing_mm) {
-  return static_cast<std::int64_t>(std::ceil(std::max(0.0, margin_mm) / spacing_mm - 1e-9));
+  return static_cast<std::int64_t>(std::ceil(std::max(0.0, margin_mm) / spacing_mm - kIndexHair));
 }
 
 std::string box_text(const IndexBox& b) {
@@ -31,46 +37,65 @@ struct Touch {
 
 //! The ROI on a coarse grid: block means of about kBlockMm (at least 2 voxels) per axis. Averaging brings the noise
 //! down so that an intensity window can separate an organ from neighbours only a few noise sigmas brighter or darker.
+//! The tiling does not depend on the storage order: along each axis the blocks start at the ROI face on the side of
+//! the LPS axis the exam's axis mostly follows (L, P or S), so an exam stored as RAS is cut into the same blocks as
+//! the same exam stored as LPS (the partial block lies at the same end), and each block's sum is taken in double
+//! (exact for integer-valued exams, whatever the order of the terms).
 struct Blocks {
   std::int64_t st[3], nb[3];
+  bool reversed[3];  //!< blocks counted from the ROI's hi face along this axis
+  IndexBox roi;
   std::vector<float> mean;
   std::size_t id(std::int64_t i, std::int64_t j, std::int64_t k) const {
     return static_cast<std::size_t>(i + nb[0] * (j + nb[1] * k));
+  }
+  //! Block index along `axis` of the exam voxel index `i` (inside the ROI).
+  std::int64_t of(int axis, std::int64_t i) const {
+    return (reversed[axis] ? roi.hi[axis] - 1 - i : i - roi.lo[axis]) / st[axis];
   }
 };
 
 constexpr double kBlockMm = 3.0;
 constexpr double kWindowBallMm = 5.0;
 
+//! Whether the exam's axis `a` runs against the LPS axis it mostly follows.
+bool runs_against_lps(const Grid& g, int a) {
+  int dominant = 0;
+  for (int r = 1; r < 3; ++r)
+    if (std::abs(g.direction[r][a]) > std::abs(g.direction[dominant][a])) dominant = r;
+  return g.direction[dominant][a] < 0.0;
+}
+
 Blocks block_means(const Volume& exam, const IndexBox& roi) {
   const Grid& g = exam.grid;
   Blocks b;
+  b.roi = roi;
   const double block_mm = std::max(kBlockMm, 2.0 * g.min_spacing_mm());
+  std::vector<std::int64_t> of[3];  // block index per ROI offset, per axis
   for (int a = 0; a < 3; ++a) {
     b.st[a] = std::max<std::int64_t>(1, std::llround(block_mm / g.spacing_mm[a]));
     b.nb[a] = (roi.size(a) + b.st[a] - 1) / b.st[a];
+    b.reversed[a] = runs_against_lps(g, a);
+    for (std::int64_t i = roi.lo[a]; i < roi.hi[a]; ++i) of[a].push_back(b.of(a, i));
   }
-  b.mean.assign(static_cast<std::size_t>(b.nb[0] * b.nb[1] * b.nb[2]), 0.0f);
+  std::vector<double> sum(static_cast<std::size_t>(b.nb[0] * b.nb[1] * b.nb[2]), 0.0);
   const std::int64_t n = roi.size(0);
   for (std::int64_t k = roi.lo[2]; k < roi.hi[2]; ++k) {  // row by row, in memory order
-    const std::int64_t bk = (k - roi.lo[2]) / b.st[2];
+    const std::int64_t bk = of[2][static_cast<std::size_t>(k - roi.lo[2])];
     for (std::int64_t j = roi.lo[1]; j < roi.hi[1]; ++j) {
       const float* row = &exam.at(roi.lo[0], j, k);
-      float* dst = b.mean.data() + b.id(0, (j - roi.lo[1]) / b.st[1], bk);
-      for (std::int64_t i = 0, bi = 0; i < n; i += b.st[0], ++bi) {
-        float sum = 0.0f;
-        for (std::int64_t e = i; e < std::min(i + b.st[0], n); ++e) sum += row[e];
-        dst[bi] += sum;
-      }
+      double* dst = sum.data() + b.id(0, of[1][static_cast<std::size_t>(j - roi.lo[1])], bk);
+      for (std::int64_t e = 0; e < n; ++e) dst[of[0][static_cast<std::size_t>(e)]] += row[e];
     }
   }
+  b.mean.resize(sum.size());
   for (std::int64_t bk = 0; bk < b.nb[2]; ++bk)
     for (std::int64_t bj = 0; bj < b.nb[1]; ++bj)
       for (std::int64_t bi = 0; bi < b.nb[0]; ++bi) {
         const std::int64_t c[3] = {bi, bj, bk};
-        float count = 1.0f;
-        for (int a = 0; a < 3; ++a) count *= static_cast<float>(std::min(b.st[a], roi.size(a) - c[a] * b.st[a]));
-        b.mean[b.id(bi, bj, bk)] /= count;
+        double count = 1.0;
+        for (int a = 0; a < 3; ++a) count *= static_cast<double>(std::min(b.st[a], roi.size(a) - c[a] * b.st[a]));
+        b.mean[b.id(bi, bj, bk)] = static_cast<float>(sum[b.id(bi, bj, bk)] / count);
       }
   return b;
 }
@@ -88,9 +113,15 @@ Touch flood_organ(const Volume& exam, const OrganSeeds& organ, const IndexBox& r
     std::int64_t sb[3], lo[3], hi[3];
     bool inside = true;
     for (int a = 0; a < 3; ++a) {
-      const std::int64_t v = std::llround(c[a]);
-      if (v < roi.lo[a] || v >= roi.hi[a]) inside = false;
-      sb[a] = (v - roi.lo[a]) / b.st[a];
+      // The seed's voxel, rounded in the blocks' direction (a seed half-way between two voxels takes the same one in
+      // every storage order).
+      const double n1 = static_cast<double>(g.size[a] - 1);
+      const std::int64_t v = b.reversed[a] ? g.size[a] - 1 - std::llround(n1 - c[a]) : std::llround(c[a]);
+      if (v < roi.lo[a] || v >= roi.hi[a]) {
+        inside = false;
+        break;
+      }
+      sb[a] = b.of(a, v);
       const double r = kWindowBallMm / (g.spacing_mm[a] * static_cast<double>(b.st[a]));  // in blocks
       lo[a] = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::floor(sb[a] - r)));
       hi[a] = std::min<std::int64_t>(b.nb[a] - 1, static_cast<std::int64_t>(std::ceil(sb[a] + r)));
@@ -133,8 +164,9 @@ Touch flood_organ(const Volume& exam, const OrganSeeds& organ, const IndexBox& r
     const std::int64_t s = static_cast<std::int64_t>(queue[q]);
     const std::int64_t c[3] = {s % b.nb[0], (s / b.nb[0]) % b.nb[1], s / (b.nb[0] * b.nb[1])};
     for (int a = 0; a < 3; ++a) {
-      if (c[a] == 0) touch.lo[a] = true;
-      if (c[a] == b.nb[a] - 1) touch.hi[a] = true;
+      // Block 0 lies at the ROI's lo face, or at its hi face when the blocks run reversed.
+      if (c[a] == 0) (b.reversed[a] ? touch.hi : touch.lo)[a] = true;
+      if (c[a] == b.nb[a] - 1) (b.reversed[a] ? touch.lo : touch.hi)[a] = true;
       for (int dir = -1; dir <= 1; dir += 2) {
         if (c[a] + dir < 0 || c[a] + dir >= b.nb[a]) continue;
         const std::size_t nid = static_cast<std::size_t>(s + dir * stride[a]);
@@ -170,8 +202,9 @@ IndexBox seed_roi(const Grid& grid, const SeedSet& seeds, double margin_mm) {
   for (int a = 0; a < 3; ++a) {
     const double m = static_cast<double>(margin_voxels(margin_mm, grid.spacing_mm[a]));
     // Every voxel centre within the margin of the seeds' box, per axis; hi exclusive.
-    // (A hair of tolerance so that seeds placed on voxel centres do not gain a voxel from rounding in lps_to_index.)
-    const double l = std::floor(lo[a] - m + 1e-6), h = std::ceil(hi[a] + m - 1e-6) + 1.0;
+    // (A hair of tolerance so that seeds placed on voxel centres do not gain a voxel from rounding in lps_to_index or
+    // in the header.)
+    const double l = std::floor(lo[a] - m + kIndexHair), h = std::ceil(hi[a] + m - kIndexHair) + 1.0;
     box.lo[a] = static_cast<std::int64_t>(std::clamp(l, 0.0, static_cast<double>(grid.size[a])));
     box.hi[a] = static_cast<std::int64_t>(std::clamp(h, 0.0, static_cast<double>(grid.size[a])));
   }

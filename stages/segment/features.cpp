@@ -13,17 +13,22 @@ namespace psm {
 namespace {
 
 //! Calls fn(i, j, k) for every voxel whose centre is within radius_mm of centre_lps. The direction is orthonormal, so
-//! the ball is an axis-aligned ellipsoid in index space with semi-axes radius / spacing.
+//! the ball is an axis-aligned ellipsoid in index space with semi-axes radius / spacing. A voxel centre on the sphere
+//! itself counts, with a hair of 1e-4 voxel: a seed on a voxel centre with a radius of whole voxels has centres
+//! exactly on it, and the float32 geometry of a NIfTI header moves the seed's index by about 1e-5 voxel, one way in
+//! an exam stored as LPS and the other way in the same exam stored as RAS. Without the hair the two took different
+//! voxels and their feature windows differed.
 template <class Fn>
 void for_each_voxel_in_ball(const Grid& g, const Vec3& centre_lps, double radius_mm, Fn&& fn) {
   const Vec3 c = g.lps_to_index(centre_lps);
+  const double reach_mm = radius_mm + 1e-4 * g.min_spacing_mm();
   Index3 lo{}, hi{};
   for (int a = 0; a < 3; ++a) {
-    const double h = radius_mm / g.spacing_mm[a];
+    const double h = reach_mm / g.spacing_mm[a];
     lo[a] = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil(c[a] - h)));
     hi[a] = std::min<std::int64_t>(g.size[a] - 1, static_cast<std::int64_t>(std::floor(c[a] + h)));
   }
-  const double r2 = radius_mm * radius_mm;
+  const double r2 = reach_mm * reach_mm;
   for (std::int64_t k = lo[2]; k <= hi[2]; ++k)
     for (std::int64_t j = lo[1]; j <= hi[1]; ++j)
       for (std::int64_t i = lo[0]; i <= hi[0]; ++i) {

@@ -61,6 +61,34 @@ std::int64_t count_set(const Mask& mask);
 //! the intensity units (MR has none).
 Volume affine_intensities(const Volume& volume, double scale, double offset);
 
+//! The same image stored in another axis order and direction: stored axis a is the original's axis perm[a], reversed
+//! when reverse[a]. Spacing, direction columns and origin are rewritten so that every voxel keeps its LPS position
+//! and value (an exam written in RAS, LAS or sagittal order instead of LPS).
+template <class T>
+Image<T> restore_axes(const Image<T>& in, const std::array<int, 3>& perm, const std::array<bool, 3>& reverse) {
+  Grid g;
+  Index3 first{0, 0, 0};  // the original index of the new voxel (0, 0, 0)
+  for (int a = 0; a < 3; ++a) {
+    const int p = perm[a];
+    g.size[a] = in.grid.size[p];
+    g.spacing_mm[a] = in.grid.spacing_mm[p];
+    for (int r = 0; r < 3; ++r) g.direction[r][a] = (reverse[a] ? -1.0 : 1.0) * in.grid.direction[r][p];
+    first[p] = reverse[a] ? in.grid.size[p] - 1 : 0;
+  }
+  g.origin_mm = in.grid.index_to_lps(
+      {static_cast<double>(first[0]), static_cast<double>(first[1]), static_cast<double>(first[2])});
+  Image<T> out(g);
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i) {
+        const std::int64_t n[3] = {i, j, k};
+        std::int64_t o[3];
+        for (int a = 0; a < 3; ++a) o[perm[a]] = reverse[a] ? in.grid.size[perm[a]] - 1 - n[a] : n[a];
+        out.voxels[out.linear(i, j, k)] = in.voxels[in.linear(o[0], o[1], o[2])];
+      }
+  return out;
+}
+
 //! Rotation by `angle_rad` about `axis` (normalised here), right-handed (Rodrigues).
 Mat3 rotation(Vec3 axis, double angle_rad);
 

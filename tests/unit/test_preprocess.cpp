@@ -585,3 +585,88 @@ TEST_CASE("Perona-Malik diffusion is cancellable and checks its input", "[prepro
     CHECK_THROWS_AS(diffuse_perona_malik(v, {}), InvalidInput);
   }
 }
+
+namespace {
+
+//! `box` of an image of size `size` in the storage order of test::restore_axes(perm, reverse).
+IndexBox restored_box(const IndexBox& box, const Index3& size, const std::array<int, 3>& perm,
+                      const std::array<bool, 3>& reverse) {
+  IndexBox out;
+  for (int a = 0; a < 3; ++a) {
+    const int p = perm[a];
+    out.lo[a] = reverse[a] ? size[p] - box.hi[p] : box.lo[p];
+    out.hi[a] = reverse[a] ? size[p] - box.lo[p] : box.hi[p];
+  }
+  return out;
+}
+
+//! A 1 x 1 x 2.5 mm exam with an organ whose edge ramps over 4 mm around a ball of `radius_mm` at `centre_lps`, on
+//! a background of 20, with noise: block means at the edge fall anywhere in the flood's window.
+Volume soft_ball(const Vec3& centre_lps, double radius_mm, std::uint32_t seed) {
+  Grid g;
+  g.size = {61, 53, 23};
+  g.spacing_mm = {1.0, 1.0, 2.5};
+  g.origin_mm = {-30.0, -26.0, -27.5};
+  Volume v(g);
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> noise(0.0f, 3.0f);
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i) {
+        const double d = norm(g.index_to_lps({double(i), double(j), double(k)}) - centre_lps) - radius_mm;
+        const double t = std::clamp(0.5 - d / 4.0, 0.0, 1.0);
+        v.at(i, j, k) = static_cast<float>(20.0 + 80.0 * t) + noise(rng);
+      }
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("grow_roi_to_organ grows the same physical box whatever the storage order", "[preprocess]") {
+  // The organ estimate's blocks used to start at the ROI's first voxel, so an exam stored as RAS had its partial block
+  // at the other end, and its ROI could grow where the LPS one did not (the work grid's lattice through the slices
+  // follows the ROI). Now the blocks start at the same physical face in every order.
+  struct Order {
+    std::array<int, 3> perm;
+    std::array<bool, 3> reverse;
+  };
+  const std::vector<Order> orders = {{{0, 1, 2}, {true, true, false}},
+                                     {{0, 1, 2}, {true, false, false}},
+                                     {{2, 0, 1}, {false, false, false}},
+                                     {{2, 1, 0}, {true, false, true}}};
+  const CropOptions options{.margin_mm = 4.0, .max_growth_steps = 4};
+  int cases = 0, grown_cases = 0;
+  auto check_orders = [&](const Volume& exam, const SeedSet& seeds) {
+    const IndexBox roi = seed_roi(exam.grid, seeds, options.margin_mm);
+    int steps = -1;
+    const IndexBox ref = grow_roi_to_organ(exam, seeds, roi, options, &steps);
+    ++cases;
+    grown_cases += steps > 0;
+    for (const Order& o : orders) {
+      INFO("perm " << o.perm[0] << o.perm[1] << o.perm[2] << ", reversed " << o.reverse[0] << o.reverse[1]
+                   << o.reverse[2]);
+      const Volume stored = test::restore_axes(exam, o.perm, o.reverse);
+      const IndexBox got =
+          grow_roi_to_organ(stored, seeds, restored_box(roi, exam.grid.size, o.perm, o.reverse), options);
+      const IndexBox want = restored_box(ref, exam.grid.size, o.perm, o.reverse);
+      CHECK(got.lo == want.lo);
+      CHECK(got.hi == want.hi);
+    }
+  };
+  // Soft-edged balls at sub-voxel offsets: their edge blocks' means fall anywhere in the window.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  for (std::uint32_t s = 0; s < 24; ++s) {
+    INFO("soft ball " << s);
+    const Vec3 c{u(rng), u(rng), u(rng)};
+    check_orders(soft_ball(c, 14.0 + u(rng), s), one_organ({c + Vec3{u(rng), u(rng), 0.0}}));
+  }
+  // The phantom's liver.
+  const Phantom p = make_phantom();
+  SeedSet liver;
+  for (const auto& organ : p.seeds)
+    if (organ.organ == "liver") liver.push_back(organ);
+  check_orders(p.exam.image, liver);
+  CAPTURE(cases, grown_cases);
+  CHECK(grown_cases >= cases / 2);  // the growth is exercised
+}

@@ -1,0 +1,115 @@
+// Storage order: exams arrive stored in LPS, RAS, LAS or sagittal order, and the header's direction says which. The
+// segmentation works in LPS millimetres, so the same exam stored another way must give the same meshes, and the mask
+// psmesh writes must lie on the exam's own grid in the exam's own storage order (so it opens over the exam in
+// Slicer). End to end through the CLI on the bundled phantom, whose 2.5 mm slices make the axes unequal.
+#include <algorithm>
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include "export/ply.h"
+#include "stages/evaluate/metrics.h"
+#include "stages/ingest/read_exam.h"
+#include "support/test_support.h"
+
+using namespace psm;
+namespace fs = std::filesystem;
+
+TEST_CASE("segment stage: the exam stored in another axis order gives the same meshes, and its mask in that order",
+          "[segment][stage][e2e]") {
+  const fs::path dir = test::fresh_dir("segment_storage_order");
+  REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
+  const fs::path seeds = dir / "sample" / "liver_seeds.mrk.json";
+  const Volume exam = read_exam(dir / "sample" / "phantom.nii.gz", IngestOptions{}).image;
+
+  struct Order {
+    std::string name;
+    std::array<int, 3> perm;
+    std::array<bool, 3> reverse;
+  };
+  // The first is the phantom as written (LPS, float32 like the others, so only the order differs).
+  const std::vector<Order> orders = {{"LPS", {0, 1, 2}, {false, false, false}},
+                                     {"RAS (i and j reversed)", {0, 1, 2}, {true, true, false}},
+                                     {"LAS, a left-handed index frame (i reversed)", {0, 1, 2}, {true, false, false}},
+                                     {"slices first: axes k, i, j", {2, 0, 1}, {false, false, false}},
+                                     {"k reversed, j, i (left-handed)", {2, 1, 0}, {true, false, false}}};
+
+  struct Result {
+    std::vector<PlyMesh> meshes;
+    Mask mask;
+  };
+  std::vector<Result> results;
+  for (const Order& o : orders) {
+    INFO(o.name);
+    const Volume stored = test::restore_axes(exam, o.perm, o.reverse);
+    // The helper keeps every voxel's LPS position and value.
+    for (const Index3& n : {Index3{0, 0, 0}, Index3{stored.grid.size[0] - 1, 3, stored.grid.size[2] - 1}}) {
+      std::int64_t old[3];
+      for (int a = 0; a < 3; ++a) old[o.perm[a]] = o.reverse[a] ? exam.grid.size[o.perm[a]] - 1 - n[a] : n[a];
+      const Vec3 p = stored.grid.index_to_lps({double(n[0]), double(n[1]), double(n[2])});
+      const Vec3 q = exam.grid.index_to_lps({double(old[0]), double(old[1]), double(old[2])});
+      REQUIRE(norm(p - q) < 1e-9);
+      REQUIRE(stored.voxels[stored.linear(n[0], n[1], n[2])] == exam.voxels[exam.linear(old[0], old[1], old[2])]);
+    }
+    const fs::path file = dir / ("exam_" + std::to_string(results.size()) + ".nii.gz");
+    write_volume(stored, file);
+    const fs::path out = dir / ("out_" + std::to_string(results.size()));
+    const auto r =
+        test::run_cli({"segment", file.string(), "--seeds", seeds.string(), "-o", out.string(), "--progress", "none"});
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    Result res;
+    for (int k = 0; k < 4; ++k)
+      res.meshes.push_back(read_ply(out / "segment" / ("liver_" + std::to_string(k) + ".ply")));
+    res.mask = read_mask(out / "liver_mask.nii.gz");
+    // The mask is on the exam's grid as stored.
+    REQUIRE(res.mask.grid.size == stored.grid.size);
+    CHECK(norm(res.mask.grid.origin_mm - stored.grid.origin_mm) < 1e-4);
+    for (int a = 0; a < 3; ++a) {
+      CHECK(res.mask.grid.spacing_mm[a] == Approx(stored.grid.spacing_mm[a]).epsilon(1e-6));
+      for (int b = 0; b < 3; ++b)
+        CHECK(res.mask.grid.direction[a][b] == Approx(stored.grid.direction[a][b]).margin(1e-6));
+    }
+    results.push_back(std::move(res));
+  }
+
+  const Result& ref = results[0];
+  const Mask ref_mask = ref.mask;
+  const std::int64_t ref_count = test::count_set(ref_mask);
+  REQUIRE(ref_count > 0);
+  for (std::size_t v = 1; v < orders.size(); ++v) {
+    const Order& o = orders[v];
+    INFO(o.name);
+    // The same meshes in LPS: the work grid keeps the exam's direction and extent, so it samples the same points.
+    double worst = 0.0, sum = 0.0;
+    std::size_t count = 0, moved = 0;
+    for (std::size_t m = 0; m < ref.meshes.size(); ++m) {
+      const auto& a = ref.meshes[m].mesh.vertices_lps_mm;
+      const auto& b = results[v].meshes[m].mesh.vertices_lps_mm;
+      REQUIRE(a.size() == b.size());
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        const double d = norm(a[i] - b[i]);
+        worst = std::max(worst, d);
+        sum += d;
+        ++count;
+        moved += d > 1e-3;
+      }
+    }
+    WARN(o.name << ": vertex difference to LPS storage: largest " << worst << " mm, mean " << sum / count << " mm, "
+                << moved << " of " << count << " vertices beyond 1e-3 mm");
+    // What is left is float rounding (trilinear weights t and 1 - t swap when an axis is reversed) that the guard's
+    // decisions amplify here and there. Before the index hairs (seed_roi, the seed balls) the ROI and the seeds'
+    // voxels differed by one voxel at one end: the meshes differed by up to 4.6 mm and the masks by 114-354 voxels.
+    const double voxel = exam.grid.min_spacing_mm();
+    CHECK(worst < 0.5 * voxel);
+    CHECK(sum / static_cast<double>(count) < 1e-3 * voxel);
+    // The mask, put back into LPS order, is the LPS run's mask.
+    const Mask expected = test::restore_axes(ref_mask, o.perm, o.reverse);
+    std::int64_t differ = 0;
+    for (std::size_t i = 0; i < expected.voxels.size(); ++i)
+      differ += (expected.voxels[i] != 0) != (results[v].mask.voxels[i] != 0);
+    WARN(o.name << ": " << differ << " of " << ref_count << " mask voxels differ");
+    CHECK(static_cast<double>(differ) <= 1e-4 * static_cast<double>(ref_count));
+  }
+}
