@@ -15,7 +15,14 @@ namespace psm {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+//! Grids match to 1e-6 mm plus 4 float32 roundings of the values: NIfTI stores the origin and spacing in float32, so
+//! a mask whose grid was computed in double (and the exam's, read back from its file) differ by up to 1.5e-5 mm at
+//! 200 mm from the scanner's origin, which is no misalignment.
 constexpr double kGridTolerance = 1e-6;
+bool grid_values_differ(double x, double y) {
+  const double tol = kGridTolerance + 4.0 * std::numeric_limits<float>::epsilon() * std::max(std::abs(x), std::abs(y));
+  return !(std::abs(x - y) <= tol);
+}
 
 void check_mask(const Mask& m, const char* fn, const char* which) {
   if (m.grid.size[0] < 0 || m.grid.size[1] < 0 || m.grid.size[2] < 0 ||
@@ -53,7 +60,7 @@ void check_same_grid(const Grid& a, const Grid& b) {
   }
   auto differ = [](const Vec3& x, const Vec3& y) {
     for (int c = 0; c < 3; ++c)
-      if (!(std::abs(x[c] - y[c]) <= kGridTolerance)) return true;
+      if (grid_values_differ(x[c], y[c])) return true;
     return false;
   };
   if (differ(a.spacing_mm, b.spacing_mm))

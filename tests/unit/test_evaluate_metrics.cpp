@@ -339,6 +339,19 @@ TEST_CASE("metrics: grids must match", "[evaluate]") {
   near.origin_mm[2] -= 4e-7;
   near.direction[0][0] -= 1e-7;
   CHECK(compare_masks(a, box_mask(near, {2, 2, 2}, {5, 5, 5})).dice == 1.0);
+  // Far from the scanner's origin, a grid read back from a NIfTI header (float32) against the same grid in double:
+  // accepted. The same offset near the origin, and 1e-5 mm of spacing, are not.
+  Grid far = g;
+  far.origin_mm = {-56.295037241, -96.631633093, -200.000001};
+  Grid far32 = far;
+  for (double& x : far32.origin_mm) x = static_cast<double>(static_cast<float>(x));
+  REQUIRE(far32.origin_mm[1] != far.origin_mm[1]);
+  CHECK(compare_masks(box_mask(far, {2, 2, 2}, {5, 5, 5}), box_mask(far32, {2, 2, 2}, {5, 5, 5})).dice == 1.0);
+  Grid centred = g, shifted = g;
+  centred.origin_mm = {0.0, 0.0, 0.0};
+  shifted.origin_mm = {0.0, std::abs(far32.origin_mm[1] - far.origin_mm[1]) + 1e-6, 0.0};
+  CHECK_THROWS_WITH(compare_masks(box_mask(centred, {2, 2, 2}, {5, 5, 5}), box_mask(shifted, {2, 2, 2}, {5, 5, 5})),
+                    Catch::Contains("origin"));
   // voxel vector not matching its grid
   Mask broken = a;
   broken.voxels.pop_back();

@@ -11,6 +11,7 @@
 #include "export/ply.h"
 #include "stages/evaluate/metrics.h"
 #include "stages/ingest/read_exam.h"
+#include "stages/preprocess/preprocess.h"
 #include "support/test_support.h"
 
 using namespace psm;
@@ -111,5 +112,64 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
       differ += (expected.voxels[i] != 0) != (results[v].mask.voxels[i] != 0);
     WARN(o.name << ": " << differ << " of " << ref_count << " mask voxels differ");
     CHECK(static_cast<double>(differ) <= 1e-4 * static_cast<double>(ref_count));
+  }
+}
+
+TEST_CASE("segment stage: an oblique exam segments as well as the axis-aligned one", "[segment][stage][e2e]") {
+  // Exams are often oblique (MR slices planned along an organ, tilted CT gantries). The work grid keeps the exam's
+  // direction, so it samples other points than for the axis-aligned exam: the result may differ by sampling, not by
+  // a frame error. The phantom and its ground truth are resampled onto grids rotated about S (in the slice plane) and
+  // about L (tilted slices), with the same spacing and centre.
+  const fs::path dir = test::fresh_dir("segment_oblique");
+  REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
+  const fs::path seeds = dir / "sample" / "liver_seeds.mrk.json";
+  const Volume exam = read_exam(dir / "sample" / "phantom.nii.gz", IngestOptions{}).image;
+  const Mask truth = read_mask(dir / "sample" / "liver.nii.gz");
+  Volume truth_f(truth.grid);
+  for (std::size_t i = 0; i < truth.voxels.size(); ++i) truth_f.voxels[i] = truth.voxels[i] ? 1.0f : 0.0f;
+
+  struct Pose {
+    std::string name;
+    Vec3 axis;
+    double deg;
+  };
+  double axis_aligned_dice = 0.0;
+  for (const Pose& pose : std::vector<Pose>{{"axis-aligned", {0, 0, 1}, 0.0},
+                                            {"rotated 20 degrees about S", {0, 0, 1}, 20.0},
+                                            {"slices tilted 15 degrees about L", {1, 0, 0}, 15.0},
+                                            {"rotated 25 degrees about an oblique axis", {1, 1, 2}, 25.0}}) {
+    INFO(pose.name);
+    Grid g = exam.grid;
+    const Vec3 mid{0.5 * double(g.size[0] - 1), 0.5 * double(g.size[1] - 1), 0.5 * double(g.size[2] - 1)};
+    const Vec3 centre = exam.grid.index_to_lps(mid);
+    const Mat3 R = test::rotation(pose.axis, pose.deg * 3.14159265358979323846 / 180.0);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) {
+        double s = 0.0;
+        for (int m = 0; m < 3; ++m) s += R[r][m] * exam.grid.direction[m][c];
+        g.direction[r][c] = s;
+      }
+    g.origin_mm = {0, 0, 0};
+    g.origin_mm = centre - g.index_to_lps(mid);
+    const Volume stored = pose.deg == 0.0 ? exam : resample_trilinear(exam, g);
+    const Volume truth_rf = resample_trilinear(truth_f, g);
+    Mask truth_r(g);
+    for (std::size_t i = 0; i < truth_r.voxels.size(); ++i) truth_r.voxels[i] = truth_rf.voxels[i] >= 0.5f;
+    const fs::path file = dir / (std::to_string(int(pose.deg)) + ".nii.gz");
+    write_volume(stored, file);
+    const fs::path out = dir / ("out_" + std::to_string(int(pose.deg)));
+    const auto r =
+        test::run_cli({"segment", file.string(), "--seeds", seeds.string(), "-o", out.string(), "--progress", "none"});
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    const Mask mask = read_mask(out / "liver_mask.nii.gz");
+    REQUIRE(mask.grid.size == g.size);
+    const SegmentationMetrics m = compare_masks(mask, truth_r);
+    WARN(pose.name << ": Dice " << m.dice << ", ASSD " << m.assd_mm << " mm");
+    if (pose.deg == 0.0)
+      axis_aligned_dice = m.dice;
+    else
+      CHECK(m.dice == Approx(axis_aligned_dice).margin(0.01));
+    CHECK(m.dice >= 0.94);
   }
 }
