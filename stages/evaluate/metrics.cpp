@@ -15,7 +15,7 @@ namespace psm {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-//! Grids match to 1e-6 mm plus 4 float32 roundings of the values: NIfTI stores the origin and spacing in float32, so
+//! Grids match to 1e-6 mm plus 4 float32 epsilons of the values: NIfTI stores the origin and spacing in float32, so
 //! a mask whose grid was computed in double (and the exam's, read back from its file) differ by up to 1.5e-5 mm at
 //! 200 mm from the scanner's origin, which is no misalignment.
 constexpr double kGridTolerance = 1e-6;

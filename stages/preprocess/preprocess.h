@@ -26,7 +26,7 @@ IndexBox seed_roi(const Grid& grid, const SeedSet& seeds, double margin_mm);
 
 //! Grows `roi` to cover the organ around the seeds. A cheap organ estimate is computed per organ of `seeds`: a
 //! 6-connected flood fill from the seeds over block means of the ROI (blocks of about 3 mm, at least 2 voxels, so noise
-//! is averaged down; tiled from the ROI face on the L, P or S side of each axis, so the result does not depend on the
+//! is averaged down; tiled from the ROI face on the R, A or I side of each axis, so the result does not depend on the
 //! storage order), within the intensity window of the 5th-95th percentiles of the block means within 5 mm of the
 //! organ's seeds, widened by 10 %. Every ROI face an estimate touches that is not a face of the exam moves out by
 //! options.margin_mm (at least one voxel, clipped to the exam); this repeats at most options.max_growth_steps times.

@@ -13,9 +13,12 @@ namespace psm {
 namespace {
 
 // Index rounding tolerance, in voxels. NIfTI headers hold the origin and spacing in float32, so an exam read back
-// places its voxel centres (and seeds clicked on them) up to about 1e-5 voxel off the integers, and differently for
-// each storage order: with a hair of 1e-6 a seed on a voxel centre gained a voxel of ROI on one side only, and the
-// phantom stored as RAS instead of LPS segmented differently (meshes up to 5 mm apart).
+// places its voxel centres (and seeds clicked on them) off the integers by half a float32 step of the coordinates:
+// 1e-5 voxel on the phantom, 6e-5 voxel on a 0.5 mm grid 1 m from the scanner's origin (CT table positions), and
+// differently for each storage order. With a hair of 1e-6 a seed on a voxel centre gained a voxel of ROI on one side
+// only, and the phantom stored as RAS instead of LPS segmented differently (meshes up to 5 mm apart). (Hairs of
+// 1e-3 voxel here and in the seed balls of features.cpp changed three of the five real livers, Dice by up to 0.003:
+// voxels on the verge are taken or not, and the segmentation follows them. Keep it small.)
 constexpr double kIndexHair = 1e-4;
 
 std::int64_t margin_voxels(double margin_mm, double spacing_mm) {
@@ -37,10 +40,10 @@ struct Touch {
 
 //! The ROI on a coarse grid: block means of about kBlockMm (at least 2 voxels) per axis. Averaging brings the noise
 //! down so that an intensity window can separate an organ from neighbours only a few noise sigmas brighter or darker.
-//! The tiling does not depend on the storage order: along each axis the blocks start at the ROI face on the side of
-//! the LPS axis the exam's axis mostly follows (L, P or S), so an exam stored as RAS is cut into the same blocks as
-//! the same exam stored as LPS (the partial block lies at the same end), and each block's sum is taken in double
-//! (exact for integer-valued exams, whatever the order of the terms).
+//! The tiling does not depend on the storage order: along each axis the blocks start at the ROI face with the lowest
+//! coordinate on the LPS axis the exam's axis mostly follows (the R, A or I side), so an exam stored as RAS is cut
+//! into the same blocks as the same exam stored as LPS (the partial block lies at the same end), and each block's sum
+//! is taken in double (exact for integer-valued exams, whatever the order of the terms).
 struct Blocks {
   std::int64_t st[3], nb[3];
   bool reversed[3];  //!< blocks counted from the ROI's hi face along this axis
@@ -71,21 +74,21 @@ Blocks block_means(const Volume& exam, const IndexBox& roi) {
   Blocks b;
   b.roi = roi;
   const double block_mm = std::max(kBlockMm, 2.0 * g.min_spacing_mm());
-  std::vector<std::int64_t> of[3];  // block index per ROI offset, per axis
+  std::vector<std::int64_t> block_of[3];  // block index per ROI offset, per axis
   for (int a = 0; a < 3; ++a) {
     b.st[a] = std::max<std::int64_t>(1, std::llround(block_mm / g.spacing_mm[a]));
     b.nb[a] = (roi.size(a) + b.st[a] - 1) / b.st[a];
     b.reversed[a] = runs_against_lps(g, a);
-    for (std::int64_t i = roi.lo[a]; i < roi.hi[a]; ++i) of[a].push_back(b.of(a, i));
+    for (std::int64_t i = roi.lo[a]; i < roi.hi[a]; ++i) block_of[a].push_back(b.of(a, i));
   }
   std::vector<double> sum(static_cast<std::size_t>(b.nb[0] * b.nb[1] * b.nb[2]), 0.0);
   const std::int64_t n = roi.size(0);
   for (std::int64_t k = roi.lo[2]; k < roi.hi[2]; ++k) {  // row by row, in memory order
-    const std::int64_t bk = of[2][static_cast<std::size_t>(k - roi.lo[2])];
+    const std::int64_t bk = block_of[2][static_cast<std::size_t>(k - roi.lo[2])];
     for (std::int64_t j = roi.lo[1]; j < roi.hi[1]; ++j) {
       const float* row = &exam.at(roi.lo[0], j, k);
-      double* dst = sum.data() + b.id(0, of[1][static_cast<std::size_t>(j - roi.lo[1])], bk);
-      for (std::int64_t e = 0; e < n; ++e) dst[of[0][static_cast<std::size_t>(e)]] += row[e];
+      double* dst = sum.data() + b.id(0, block_of[1][static_cast<std::size_t>(j - roi.lo[1])], bk);
+      for (std::int64_t e = 0; e < n; ++e) dst[block_of[0][static_cast<std::size_t>(e)]] += row[e];
     }
   }
   b.mean.resize(sum.size());
@@ -102,7 +105,8 @@ Blocks block_means(const Volume& exam, const IndexBox& roi) {
 
 //! Seeded 6-connected flood fill of one organ on the blocks, within the window [p5, p95] (widened by 10 %) of the
 //! block means within kWindowBallMm of its seeds (at least the seeds' own blocks). Returns the faces it touches.
-Touch flood_organ(const Volume& exam, const OrganSeeds& organ, const IndexBox& roi, const Blocks& b) {
+Touch flood_organ(const Volume& exam, const OrganSeeds& organ, const Blocks& b) {
+  const IndexBox& roi = b.roi;
   const Grid& g = exam.grid;
   Touch touch;
   std::vector<float> samples;
@@ -226,7 +230,7 @@ IndexBox grow_roi_to_organ(const Volume& exam, const SeedSet& seeds, IndexBox ro
     const Blocks blocks = block_means(exam, roi);
     Touch t;
     for (const OrganSeeds& organ : seeds) {
-      const Touch o = flood_organ(exam, organ, roi, blocks);
+      const Touch o = flood_organ(exam, organ, blocks);
       for (int a = 0; a < 3; ++a) {
         t.lo[a] = t.lo[a] || o.lo[a];
         t.hi[a] = t.hi[a] || o.hi[a];

@@ -14,14 +14,16 @@ namespace {
 
 //! Calls fn(i, j, k) for every voxel whose centre is within radius_mm of centre_lps. The direction is orthonormal, so
 //! the ball is an axis-aligned ellipsoid in index space with semi-axes radius / spacing. A voxel centre on the sphere
-//! itself counts, with a hair of 1e-4 voxel: a seed on a voxel centre with a radius of whole voxels has centres
-//! exactly on it, and the float32 geometry of a NIfTI header moves the seed's index by about 1e-5 voxel, one way in
+//! itself counts, with a hair of 1e-4 of the finest spacing and at least 1e-4 mm: a seed on a voxel centre with a
+//! radius of whole voxels has centres exactly on it, and the float32 geometry of a NIfTI header moves the seed by
+//! half a float32 step of its coordinates (1e-5 mm on the phantom, 3e-5 mm 1 m from the scanner's origin), one way in
 //! an exam stored as LPS and the other way in the same exam stored as RAS. Without the hair the two took different
-//! voxels and their feature windows differed.
+//! voxels and their feature windows differed. (Hairs of 1e-3 voxel here and in roi.cpp changed three of the five
+//! real livers, Dice by up to 0.003: keep it small.)
 template <class Fn>
 void for_each_voxel_in_ball(const Grid& g, const Vec3& centre_lps, double radius_mm, Fn&& fn) {
   const Vec3 c = g.lps_to_index(centre_lps);
-  const double reach_mm = radius_mm + 1e-4 * g.min_spacing_mm();
+  const double reach_mm = radius_mm + std::max(1e-4 * g.min_spacing_mm(), 1e-4);
   Index3 lo{}, hi{};
   for (int a = 0; a < 3; ++a) {
     const double h = reach_mm / g.spacing_mm[a];

@@ -1,10 +1,12 @@
 #pragma once
 // Shared helpers for the Catch2 suites: fresh temporary folders, running the psmesh CLI, real-data location, and the
 // small geometry and file helpers several suites use (one definition each: the suites are compiled as unity batches).
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -65,7 +67,9 @@ Volume affine_intensities(const Volume& volume, double scale, double offset);
 //! when reverse[a]. Spacing, direction columns and origin are rewritten so that every voxel keeps its LPS position
 //! and value (an exam written in RAS, LAS or sagittal order instead of LPS).
 template <class T>
-Image<T> restore_axes(const Image<T>& in, const std::array<int, 3>& perm, const std::array<bool, 3>& reverse) {
+Image<T> reorder_axes(const Image<T>& in, const std::array<int, 3>& perm, const std::array<bool, 3>& reverse) {
+  if (!std::is_permutation(perm.begin(), perm.end(), std::array<int, 3>{0, 1, 2}.begin()))
+    throw std::invalid_argument("reorder_axes: perm is not a permutation of 0, 1, 2");
   Grid g;
   Index3 first{0, 0, 0};  // the original index of the new voxel (0, 0, 0)
   for (int a = 0; a < 3; ++a) {

@@ -352,6 +352,11 @@ TEST_CASE("metrics: grids must match", "[evaluate]") {
   shifted.origin_mm = {0.0, std::abs(far32.origin_mm[1] - far.origin_mm[1]) + 1e-6, 0.0};
   CHECK_THROWS_WITH(compare_masks(box_mask(centred, {2, 2, 2}, {5, 5, 5}), box_mask(shifted, {2, 2, 2}, {5, 5, 5})),
                     Catch::Contains("origin"));
+  // 1e-3 mm far from the origin is more than float32 rounding: refused.
+  Grid far_shifted = far;
+  far_shifted.origin_mm[2] += 1e-3;
+  CHECK_THROWS_WITH(compare_masks(box_mask(far, {2, 2, 2}, {5, 5, 5}), box_mask(far_shifted, {2, 2, 2}, {5, 5, 5})),
+                    Catch::Contains("origin"));
   // voxel vector not matching its grid
   Mask broken = a;
   broken.voxels.pop_back();

@@ -588,7 +588,7 @@ TEST_CASE("Perona-Malik diffusion is cancellable and checks its input", "[prepro
 
 namespace {
 
-//! `box` of an image of size `size` in the storage order of test::restore_axes(perm, reverse).
+//! `box` of an image of size `size` in the storage order of test::reorder_axes(perm, reverse).
 IndexBox restored_box(const IndexBox& box, const Index3& size, const std::array<int, 3>& perm,
                       const std::array<bool, 3>& reverse) {
   IndexBox out;
@@ -625,7 +625,8 @@ Volume soft_ball(const Vec3& centre_lps, double radius_mm, std::uint32_t seed) {
 TEST_CASE("grow_roi_to_organ grows the same physical box whatever the storage order", "[preprocess]") {
   // The organ estimate's blocks used to start at the ROI's first voxel, so an exam stored as RAS had its partial block
   // at the other end, and its ROI could grow where the LPS one did not (the work grid's lattice through the slices
-  // follows the ROI). Now the blocks start at the same physical face in every order.
+  // follows the ROI): 2 of these 24 balls with the old tiling (libstdc++'s random distributions). Now the blocks start
+  // at the same physical face in every order.
   struct Order {
     std::array<int, 3> perm;
     std::array<bool, 3> reverse;
@@ -645,7 +646,7 @@ TEST_CASE("grow_roi_to_organ grows the same physical box whatever the storage or
     for (const Order& o : orders) {
       INFO("perm " << o.perm[0] << o.perm[1] << o.perm[2] << ", reversed " << o.reverse[0] << o.reverse[1]
                    << o.reverse[2]);
-      const Volume stored = test::restore_axes(exam, o.perm, o.reverse);
+      const Volume stored = test::reorder_axes(exam, o.perm, o.reverse);
       const IndexBox got =
           grow_roi_to_organ(stored, seeds, restored_box(roi, exam.grid.size, o.perm, o.reverse), options);
       const IndexBox want = restored_box(ref, exam.grid.size, o.perm, o.reverse);
@@ -658,8 +659,12 @@ TEST_CASE("grow_roi_to_organ grows the same physical box whatever the storage or
   std::uniform_real_distribution<double> u(-3.0, 3.0);
   for (std::uint32_t s = 0; s < 24; ++s) {
     INFO("soft ball " << s);
-    const Vec3 c{u(rng), u(rng), u(rng)};
-    check_orders(soft_ball(c, 14.0 + u(rng), s), one_organ({c + Vec3{u(rng), u(rng), 0.0}}));
+    // (One draw per statement: the order of evaluation of function arguments is unspecified.)
+    const double x = u(rng), y = u(rng), z = u(rng);
+    const double radius = 14.0 + u(rng);
+    const double dx = u(rng), dy = u(rng);
+    const Vec3 c{x, y, z};
+    check_orders(soft_ball(c, radius, s), one_organ({c + Vec3{dx, dy, 0.0}}));
   }
   // The phantom's liver.
   const Phantom p = make_phantom();

@@ -34,7 +34,7 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
                                      {"RAS (i and j reversed)", {0, 1, 2}, {true, true, false}},
                                      {"LAS, a left-handed index frame (i reversed)", {0, 1, 2}, {true, false, false}},
                                      {"slices first: axes k, i, j", {2, 0, 1}, {false, false, false}},
-                                     {"k reversed, j, i (left-handed)", {2, 1, 0}, {true, false, false}}};
+                                     {"k reversed, j, i", {2, 1, 0}, {true, false, false}}};
 
   struct Result {
     std::vector<PlyMesh> meshes;
@@ -43,7 +43,7 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
   std::vector<Result> results;
   for (const Order& o : orders) {
     INFO(o.name);
-    const Volume stored = test::restore_axes(exam, o.perm, o.reverse);
+    const Volume stored = test::reorder_axes(exam, o.perm, o.reverse);
     // The helper keeps every voxel's LPS position and value.
     for (const Index3& n : {Index3{0, 0, 0}, Index3{stored.grid.size[0] - 1, 3, stored.grid.size[2] - 1}}) {
       std::int64_t old[3];
@@ -106,7 +106,7 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
     CHECK(worst < 0.5 * voxel);
     CHECK(sum / static_cast<double>(count) < 1e-3 * voxel);
     // The mask, put back into LPS order, is the LPS run's mask.
-    const Mask expected = test::restore_axes(ref_mask, o.perm, o.reverse);
+    const Mask expected = test::reorder_axes(ref_mask, o.perm, o.reverse);
     std::int64_t differ = 0;
     for (std::size_t i = 0; i < expected.voxels.size(); ++i)
       differ += (expected.voxels[i] != 0) != (results[v].mask.voxels[i] != 0);
