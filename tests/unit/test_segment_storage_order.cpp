@@ -101,7 +101,8 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
                 << moved << " of " << count << " vertices beyond 1e-3 mm");
     // What is left is float rounding (trilinear weights t and 1 - t swap when an axis is reversed) that the guard's
     // decisions amplify here and there. Before the index hairs (seed_roi, the seed balls) the ROI and the seeds'
-    // voxels differed by one voxel at one end: the meshes differed by up to 4.6 mm and the masks by 114-354 voxels.
+    // voxels differed by one voxel at one end: the meshes differed by up to 3.7 mm and the masks by 114-171 voxels
+    // (up to 5.1 mm and 354 voxels with one of the two fixed).
     const double voxel = exam.grid.min_spacing_mm();
     CHECK(worst < 0.5 * voxel);
     CHECK(sum / static_cast<double>(count) < 1e-3 * voxel);
