@@ -17,12 +17,40 @@
 using namespace psm;
 namespace fs = std::filesystem;
 
+namespace storage_order {
+
+//! The bundled phantom written into `dir`/sample (seeds, ground truth) and read back.
+struct PhantomExam {
+  fs::path dir, seeds;
+  Volume exam;
+};
+PhantomExam write_phantom(const std::string& test_dir) {
+  PhantomExam p;
+  p.dir = test::fresh_dir(test_dir);
+  REQUIRE(test::run_cli({"phantom", "-o", (p.dir / "sample").string(), "--progress", "none"}).exit_code == 0);
+  p.seeds = p.dir / "sample" / "liver_seeds.mrk.json";
+  p.exam = read_exam(p.dir / "sample" / "phantom.nii.gz", IngestOptions{}).image;
+  return p;
+}
+
+//! `volume` written as `tag`.nii.gz beside the phantom and segmented with its seeds; returns the output folder.
+fs::path segment_written(const PhantomExam& p, const Volume& volume, const std::string& tag) {
+  const fs::path file = p.dir / (tag + ".nii.gz");
+  write_volume(volume, file);
+  const fs::path out = p.dir / ("out_" + tag);
+  const auto r =
+      test::run_cli({"segment", file.string(), "--seeds", p.seeds.string(), "-o", out.string(), "--progress", "none"});
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  return out;
+}
+
+}  // namespace storage_order
+
 TEST_CASE("segment stage: the exam stored in another axis order gives the same meshes, and its mask in that order",
           "[segment][stage][e2e]") {
-  const fs::path dir = test::fresh_dir("segment_storage_order");
-  REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
-  const fs::path seeds = dir / "sample" / "liver_seeds.mrk.json";
-  const Volume exam = read_exam(dir / "sample" / "phantom.nii.gz", IngestOptions{}).image;
+  const storage_order::PhantomExam phantom = storage_order::write_phantom("segment_storage_order");
+  const Volume& exam = phantom.exam;
 
   struct Order {
     std::string name;
@@ -53,13 +81,7 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
       REQUIRE(norm(p - q) < 1e-9);
       REQUIRE(stored.voxels[stored.linear(n[0], n[1], n[2])] == exam.voxels[exam.linear(old[0], old[1], old[2])]);
     }
-    const fs::path file = dir / ("exam_" + std::to_string(results.size()) + ".nii.gz");
-    write_volume(stored, file);
-    const fs::path out = dir / ("out_" + std::to_string(results.size()));
-    const auto r =
-        test::run_cli({"segment", file.string(), "--seeds", seeds.string(), "-o", out.string(), "--progress", "none"});
-    INFO(r.err);
-    REQUIRE(r.exit_code == 0);
+    const fs::path out = storage_order::segment_written(phantom, stored, "order_" + std::to_string(results.size()));
     Result res;
     for (int k = 0; k < 4; ++k)
       res.meshes.push_back(read_ply(out / "segment" / ("liver_" + std::to_string(k) + ".ply")));
@@ -76,7 +98,7 @@ TEST_CASE("segment stage: the exam stored in another axis order gives the same m
   }
 
   const Result& ref = results[0];
-  const Mask ref_mask = ref.mask;
+  const Mask& ref_mask = ref.mask;
   const std::int64_t ref_count = test::count_set(ref_mask);
   REQUIRE(ref_count > 0);
   for (std::size_t v = 1; v < orders.size(); ++v) {
@@ -121,11 +143,9 @@ TEST_CASE("segment stage: an oblique exam segments as well as the axis-aligned o
   // direction, so it samples other points than for the axis-aligned exam: the result may differ by sampling, not by
   // a frame error. The phantom and its ground truth are resampled onto grids rotated about S (in the slice plane) and
   // about L (tilted slices), with the same spacing and centre.
-  const fs::path dir = test::fresh_dir("segment_oblique");
-  REQUIRE(test::run_cli({"phantom", "-o", (dir / "sample").string(), "--progress", "none"}).exit_code == 0);
-  const fs::path seeds = dir / "sample" / "liver_seeds.mrk.json";
-  const Volume exam = read_exam(dir / "sample" / "phantom.nii.gz", IngestOptions{}).image;
-  const Mask truth = read_mask(dir / "sample" / "liver.nii.gz");
+  const storage_order::PhantomExam phantom = storage_order::write_phantom("segment_oblique");
+  const Volume& exam = phantom.exam;
+  const Mask truth = read_mask(phantom.dir / "sample" / "liver.nii.gz");
   Volume truth_f(truth.grid);
   for (std::size_t i = 0; i < truth.voxels.size(); ++i) truth_f.voxels[i] = truth.voxels[i] ? 1.0f : 0.0f;
 
@@ -156,13 +176,7 @@ TEST_CASE("segment stage: an oblique exam segments as well as the axis-aligned o
     const Volume truth_rf = resample_trilinear(truth_f, g);
     Mask truth_r(g);
     for (std::size_t i = 0; i < truth_r.voxels.size(); ++i) truth_r.voxels[i] = truth_rf.voxels[i] >= 0.5f;
-    const fs::path file = dir / (std::to_string(int(pose.deg)) + ".nii.gz");
-    write_volume(stored, file);
-    const fs::path out = dir / ("out_" + std::to_string(int(pose.deg)));
-    const auto r =
-        test::run_cli({"segment", file.string(), "--seeds", seeds.string(), "-o", out.string(), "--progress", "none"});
-    INFO(r.err);
-    REQUIRE(r.exit_code == 0);
+    const fs::path out = storage_order::segment_written(phantom, stored, "pose_" + std::to_string(int(pose.deg)));
     const Mask mask = read_mask(out / "liver_mask.nii.gz");
     REQUIRE(mask.grid.size == g.size);
     const SegmentationMetrics m = compare_masks(mask, truth_r);
