@@ -626,7 +626,8 @@ TEST_CASE("grow_roi_to_organ grows the same physical box whatever the storage or
   // The organ estimate's blocks used to start at the ROI's first voxel, so an exam stored as RAS had its partial block
   // at the other end, and its ROI could grow where the LPS one did not (the work grid's lattice through the slices
   // follows the ROI): 2 of these 24 balls with the old tiling (libstdc++'s random distributions). Now the blocks start
-  // at the same physical face in every order.
+  // at the same physical face in every order. Each ball is also seeded half-way between voxel centres: with the
+  // seed's voxel rounded in storage order instead of the blocks' direction, 2 of those 24 fail.
   struct Order {
     std::array<int, 3> perm;
     std::array<bool, 3> reverse;
@@ -664,7 +665,14 @@ TEST_CASE("grow_roi_to_organ grows the same physical box whatever the storage or
     const double radius = 14.0 + u(rng);
     const double dx = u(rng), dy = u(rng);
     const Vec3 c{x, y, z};
-    check_orders(soft_ball(c, radius, s), one_organ({c + Vec3{dx, dy, 0.0}}));
+    const Volume ball = soft_ball(c, radius, s);
+    check_orders(ball, one_organ({c + Vec3{dx, dy, 0.0}}));
+    // The same seed moved half-way between voxel centres on every axis: rounded the storage order's way, it would
+    // take the voxel on one side in one order and on the other side in its mirror.
+    Vec3 half = ball.grid.lps_to_index(c + Vec3{dx, dy, 0.0});
+    for (double& v : half) v = std::floor(v) + 0.5;
+    INFO("the seed half-way between voxel centres");
+    check_orders(ball, one_organ({ball.grid.index_to_lps(half)}));
   }
   // The phantom's liver.
   const Phantom p = make_phantom();
