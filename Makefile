@@ -69,6 +69,7 @@ bench: build
 	$(BUILD)/bench/bench_segment_cases
 	$(BUILD)/bench/bench_segment_trajectory --every 10 --set segment.iteration.convergence=p99
 	$(BUILD)/bench/bench_seed_robustness
+	$(BUILD)/bench/bench_assemble_stability
 	$(BUILD)/bench/bench_tetrahedralize
 
 clean:

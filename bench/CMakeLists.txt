@@ -9,8 +9,10 @@ endforeach()
 # bench_segment_cases runs the psmesh CLI on ../shared/data (see its header comment).
 set(PSMESH_BENCH_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real evaluation cases for bench_segment_cases")
 # bench_segment_trajectory does the same with the meshes of every iteration (accuracy along the deformation),
-# bench_seed_robustness with the seeds moved at random (how much the result depends on the clicks).
-foreach(name bench_segment_cases bench_segment_trajectory bench_seed_robustness)
+# bench_seed_robustness with the seeds moved at random (how much the result depends on the clicks),
+# bench_assemble_stability runs psmesh assemble with the seeds moved by hundredths of a millimetre (how stable the
+# path and the surface are).
+foreach(name bench_segment_cases bench_segment_trajectory bench_seed_robustness bench_assemble_stability)
   target_compile_definitions(${name} PRIVATE PSMESH_CLI_PATH="$<TARGET_FILE:psmesh>"
                                              PSMESH_DATA_DIR="${PSMESH_BENCH_DATA_DIR}")
   add_dependencies(${name} psmesh)
