@@ -4,7 +4,8 @@
 // `--trials` more times with every seed moved by a random offset of at most `--radius-mm` in any direction. Per run:
 // the path that gave the surface (stitch, union, union-wide, mask-surface), its triangles, its volume against the
 // partial meshes plus their contact gap, the largest distance from the surface to the partial meshes and from the
-// partial meshes' free faces to the surface, and the stage's time; then how often each path ran. The same surface
+// partial meshes' free faces to the surface, and report.json's `time_s` (the paths tried, without the validation and
+// the writing); then how often each path ran. The same surface
 // from seeds 0.05 mm apart is what a build tool rerunning an exam expects; a path that flips under such moves says
 // the stitch is at the edge of its limits there. Deterministic (std::mt19937, --seed).
 //
@@ -68,25 +69,32 @@ Run assemble(const fs::path& image, const fs::path& seeds, const fs::path& out, 
     std::cerr << "psmesh assemble --seeds " << seeds << " failed (" << rc << "): " << text.rdbuf() << "\n";
     return {};
   }
-  const nlohmann::json report = nlohmann::json::parse(std::ifstream(out / "report.json"));
-  for (const auto& stage : report.at("stages")) {
-    if (stage.value("name", "") != "assemble") continue;
-    for (const auto& o : stage.at("metrics").at("organs"))
-      if (o.value("organ", "") == organ) {
-        Run r;
-        r.ok = true;
-        r.path = o.at("path").get<std::string>();
-        r.reason = o.value("fallback_reason", "");
-        r.triangles = o.at("triangles").get<std::int64_t>();
-        r.volume_pct = o.at("volume_vs_parts_and_gap_pct").get<double>();
-        r.to_parts_mm = o.at("distance_to_partial_meshes_mm").at("max").get<double>();
-        r.from_parts_mm = o.at("distance_from_partial_meshes_max_mm").get<double>();
-        r.time_s = o.at("time_s").get<double>();
-        return r;
-      }
+  // A missing field, or a NaN written as null, makes the run a failed one rather than ending the benchmark.
+  const auto number = [](const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; };
+  try {
+    const nlohmann::json report = nlohmann::json::parse(std::ifstream(out / "report.json"));
+    for (const auto& stage : report.at("stages")) {
+      if (stage.value("name", "") != "assemble") continue;
+      for (const auto& o : stage.at("metrics").at("organs"))
+        if (o.value("organ", "") == organ) {
+          Run r;
+          r.ok = true;
+          r.path = o.at("path").get<std::string>();
+          r.reason = o.value("fallback_reason", "");
+          r.triangles = o.at("triangles").get<std::int64_t>();
+          r.volume_pct = number(o.at("volume_vs_parts_and_gap_pct"));
+          r.to_parts_mm = number(o.at("distance_to_partial_meshes_mm").at("max"));
+          r.from_parts_mm = number(o.at("distance_from_partial_meshes_max_mm"));
+          r.time_s = number(o.at("time_s"));
+          return r;
+        }
+    }
+    std::cerr << out / "report.json"
+              << ": no assemble metrics for organ " << organ << "\n";
+  } catch (const nlohmann::json::exception& e) {
+    std::cerr << out / "report.json"
+              << ": " << e.what() << "\n";
   }
-  std::cerr << out / "report.json"
-            << ": no assemble metrics for organ " << organ << "\n";
   return {};
 }
 
@@ -130,6 +138,10 @@ int main(int argc, char** argv) {
     } else
       data = a;
   }
+  if (real && !fs::exists(data / "README.md")) {
+    std::cerr << "bench_assemble_stability: no evaluation data at " << data << "\n";
+    return 2;
+  }
   const fs::path work = fs::temp_directory_path() / ("psmesh_bench_assemble_" + std::to_string(::getpid()));
   fs::create_directories(work);
   std::vector<Case> cases;
@@ -138,17 +150,19 @@ int main(int argc, char** argv) {
       std::string(PSMESH_CLI_PATH) + " phantom -o " + shell_quote(phantom.string()) + " --progress none >/dev/null";
   if (std::system(make_phantom.c_str()) != 0) {
     std::cerr << "bench_assemble_stability: psmesh phantom failed\n";
+    fs::remove_all(work);
     return 1;
   }
   if (fs::exists(phantom / (organ + "_seeds.mrk.json")))
     cases.push_back({"phantom", phantom / "phantom.nii.gz", phantom / (organ + "_seeds.mrk.json")});
-  if (real) {
-    if (!fs::exists(data / "README.md")) {
-      std::cerr << "bench_assemble_stability: no evaluation data at " << data << "\n";
-      return 2;
-    }
+  if (real)
     for (const fs::path& c : bench::cases_with_organ(data, organ))
       cases.push_back({c.filename().string(), c / "image.nii.gz", c / (organ + "_seeds.mrk.json")});
+  if (cases.empty()) {
+    std::cerr << "bench_assemble_stability: no case has seeds for organ " << organ
+              << (real ? "" : " (the phantom has liver and kidney_right; --real adds ../shared/data)") << "\n";
+    fs::remove_all(work);
+    return 2;
   }
   std::cout << organ << ": seeds moved by up to " << radius_mm << " mm in any direction, " << trials
             << " trials a case (rng seed " << rng_seed << ")\n";

@@ -1,7 +1,7 @@
 #pragma once
 // Shared by the benchmarks that run the psmesh CLI on the real cases of ../shared/data (bench_segment_cases,
-// bench_segment_trajectory, bench_seed_robustness): their common arguments, which case folders hold an organ with its
-// ground truth and seeds, and shell quoting.
+// bench_segment_trajectory, bench_seed_robustness; bench_assemble_stability takes the case folders and the quoting):
+// their common arguments, which case folders hold an organ with its ground truth and seeds, and shell quoting.
 #include <algorithm>
 #include <filesystem>
 #include <functional>
