@@ -10,15 +10,17 @@
 #include <sstream>
 
 #include "pipeline/errors.h"
+#include "stages/assemble/contact_gap.h"
 #include "stages/assemble/junctions.h"
 #include "stages/assemble/mask_surface.h"
 #include "stages/assemble/mesh_checks.h"
-#include "stages/assemble/snap_to_parts.h"
 #include "stages/assemble/remove_static.h"
 #include "stages/assemble/seam_smoothing.h"
+#include "stages/assemble/snap_to_parts.h"
 #include "stages/assemble/union_fallback.h"
 #include "stages/assemble/zipper.h"
 #include "stages/segment/rasterize.h"
+#include "stages/validate/surface_validation.h"
 
 namespace psm {
 namespace {
@@ -88,7 +90,7 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   std::vector<Vec3> pos;
   std::vector<Triangle> tris;
   std::vector<BoundaryLoop> loops;
-  r.removed_vertices = r.cleanup_faces = r.junction_holes = r.untangled_pairs = 0;
+  r.removed_vertices = r.cleanup_faces = r.junction_holes = r.untangled_pairs = r.stitch_tangled_pairs = 0;
   r.untangle_max_move_mm = 0.0;
   r.stitch_resurfaced = false;
   r.stitch_resurface_closing_voxels = 0.0;
@@ -182,30 +184,45 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
   if (crossing) {
     const UntangleResult u = untangle_surface(s, {.iterations = o.untangle_iterations});
     r.untangled_pairs = u.pairs_before;
+    r.stitch_tangled_pairs = u.pairs_after;
     r.untangle_max_move_mm = u.max_move_mm;
     s.vertices_lps_mm = u.positions;
   }
   const SurfaceCheck before = check_surface(s);
-  if (!before.ok())
+  // Crossings that untangling leaves (the phantom's kidney, 2026-12-25: 26 pairs that 40 or 200 steps keep) still
+  // bound a solid by their winding number when the zipped surface is closed and consistently oriented, so it is
+  // meshed again through its mask below as a sliver-ridden one is; the new surface is validated as any other.
+  bool remesh_tangled = false;
+  if (!before.ok() && r.stitch_tangled_pairs > 0 && o.stitch_resurface_below_deg > 0) {
+    const SurfaceValidationReport v = validate_surface(s, {.check_self_intersections = false});
+    // Everything valid_organ_surface asks but the self-intersections: a handle is not the mask's to close.
+    remesh_tangled = v.closed() && v.manifold() && v.inconsistent_orientation_edges == 0 && v.components == 1 &&
+                     v.genus == 0 && v.degenerate_faces == 0 && v.invalid_faces == 0 && v.duplicate_faces == 0 &&
+                     v.unreferenced_vertices == 0 && v.outward;
+  }
+  if (!before.ok() && !remesh_tangled)
     return "zipped surface before relaxation" +
            (r.untangled_pairs > 0 ? " (" + std::to_string(r.untangled_pairs) + " crossing pairs, untangled)" : "") +
            ": " + before.problems();
-  const SeamSmoothingResult sm = smooth_seam(s, seam,
-                                             {.rings = o.smoothing_rings,
-                                              .iterations = o.smoothing_iterations,
-                                              .step = o.smoothing_step,
-                                              .taubin_mu = o.smoothing_taubin_mu});
-  s.vertices_lps_mm = sm.positions;
-  const SurfaceCheck relaxed = check_surface(s);
-  if (!relaxed.ok()) return "zipped surface after relaxation: " + relaxed.problems();
-  r.smoothing_iterations = sm.iterations_done;
-  r.smoothing_max_move_mm = sm.max_move_mm;
+  SurfaceCheck relaxed = before;
+  if (!remesh_tangled) {
+    const SeamSmoothingResult sm = smooth_seam(s, seam,
+                                               {.rings = o.smoothing_rings,
+                                                .iterations = o.smoothing_iterations,
+                                                .step = o.smoothing_step,
+                                                .taubin_mu = o.smoothing_taubin_mu});
+    s.vertices_lps_mm = sm.positions;
+    relaxed = check_surface(s);
+    if (!relaxed.ok()) return "zipped surface after relaxation: " + relaxed.problems();
+    r.smoothing_iterations = sm.iterations_done;
+    r.smoothing_max_move_mm = sm.max_move_mm;
+  }
   r.stitch_zipped_min_angle_deg = relaxed.min_angle_deg;
   // The partial meshes keep the slivers of squeezed quad-spheres (the phantom's down to 0.12 deg), which TetGen,
   // keeping the boundary, turns into slivers of its own: the stitched surface is meshed again through its own mask
   // by the mask surface's Delaunay mesher and criteria (every angle >= 25 deg). Unlike the mask fallback no seam is
   // filled and the closing is at most a voxel: the stitched bands have closed the contact gaps already.
-  if (o.stitch_resurface_below_deg > 0 && relaxed.min_angle_deg < o.stitch_resurface_below_deg) {
+  if (remesh_tangled || (o.stitch_resurface_below_deg > 0 && relaxed.min_angle_deg < o.stitch_resurface_below_deg)) {
     const double seam_reach_mm = median_or(face_edge_lengths_mm(s.vertices_lps_mm, s.triangles), 1.0);
     const PartialMesh stitched{s.vertices_lps_mm, s.triangles, std::vector<std::uint8_t>(s.vertices_lps_mm.size(), 0)};
     std::string why;
@@ -235,7 +252,11 @@ std::string try_stitch(const std::vector<PartialMesh>& meshes, const AssembleOpt
       r.stitch_resurface_closing_voxels = closing_voxels;
       break;
     }
-    if (!r.stitch_resurfaced) return "stitched surface: " + why;
+    if (!r.stitch_resurfaced)
+      return "stitched surface" +
+             (remesh_tangled ? " (" + std::to_string(r.stitch_tangled_pairs) + " crossing pairs left by untangling)"
+                             : std::string()) +
+             ": " + why;
     // The seam of the new surface is relaxed as the zipped one was (that one's relaxation stops early where the
     // zipped bands nearly touch), now keeping every angle above stitch_smoothing_min_angle_deg.
     const SeamSmoothingResult again = smooth_seam(s, seam,
@@ -410,6 +431,11 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
   UnionMaskCache mask_cache;   // the union mask, for the calls on the same grid
   // Returns true when the surface of `ms` is valid (and takes it).
   auto accept = [&](MaskSurfaceResult& ms) {
+    const double voxel_ml = ms.grid_voxel_mm * ms.grid_voxel_mm * ms.grid_voxel_mm / 1000.0;
+    for (const MaskCandidate& c : ms.candidates)
+      r.mask_candidates.push_back({c.closing_mm / options.voxel_mm,
+                                   c.fill == SeamFill::Bridges ? "bridges" : "dilation", c.voxel_genus,
+                                   static_cast<double>(c.level_voxels) * voxel_ml, c.meshed});
     for (const auto& [mm, genus] : ms.screened_out)
       note("mask-surface", "closing " + std::to_string(mm / options.voxel_mm) + " voxels: voxel genus " +
                                std::to_string(genus) + ", not meshed");
@@ -450,7 +476,9 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     // Screened pass: the candidates after the last one meshed, until one gives a valid surface or none is left.
     std::vector<double> left = factors;
     while (!done && options.try_mask_surface && !left.empty()) {
-      // The configured closing is always meshed (as without the screen); only the escalations are screened.
+      // The configured closing is always meshed when no fill is free of handles there (as without the screen); else
+      // the handle-free field of least volume, which may be a wider closing's. Should that surface fail, the closings
+      // up to it are dropped here and come back only in the unscreened pass below.
       MaskSurfaceResult ms = surface_from_union_mask(meshes, mask_options(left, true, meshed.empty()), &mask_cache);
       const bool screened_out = ms.surface.triangles.empty();
       done = accept(ms);
@@ -498,6 +526,25 @@ std::vector<PartialMesh> partial_meshes_of(const DeformResult& result, std::int3
       p.is_static[v] = d.labels[v] == VertexLabel::Static &&
                        !foreign.count({static_cast<std::int32_t>(m), static_cast<std::int32_t>(v)});
     out.push_back(std::move(p));
+  }
+  // A vertex pinned after repeated set-backs where it met another organ is static without a recorded contact pair
+  // (the phantom's liver and kidney in one run, 2026-12-25: 852 of the 1352 static vertices of one kidney mesh lay
+  // nearer the liver than the other kidney mesh, up to 48 mm from it). Removing it would open a hole that faces no
+  // mesh of this organ, and the contact gap would count its distance: it stays on the surface. The nearest mesh
+  // decides, by exact distance.
+  std::vector<PartialMesh> others;
+  for (const DeformedMesh& d : result.meshes)
+    if (d.organ != organ)
+      others.push_back(
+          {d.positions_lps_mm, result.sphere.triangles, std::vector<std::uint8_t>(d.positions_lps_mm.size(), 0)});
+  if (!others.empty()) {
+    const std::vector<std::vector<ClosestOnOther>> foreign = closest_on_meshes(out, others);
+    const std::vector<std::vector<ClosestOnOther>> own = closest_on_other_meshes(out);
+    for (std::size_t m = 0; m < out.size(); ++m)
+      for (std::size_t v = 0; v < out[m].is_static.size(); ++v)
+        if (out[m].is_static[v] && foreign[m][v].distance_mm >= 0.0 &&
+            (own[m][v].distance_mm < 0.0 || foreign[m][v].distance_mm < own[m][v].distance_mm))
+          out[m].is_static[v] = 0;
   }
   return out;
 }

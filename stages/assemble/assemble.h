@@ -41,13 +41,27 @@ struct AssembleResult {
   std::string mask_seam_fill;            //!< mask-surface: the seam fill of that surface ("dilation", "bridges")
   double mask_grid_voxel_mm = 0.0;       //!< mask-surface: the union mask's grid spacing (assemble.mask_max_mvoxels)
   std::int64_t mask_grid_voxels = 0;     //!< mask-surface: its voxel count
+  //! mask-surface: every closed field the mask surface's calls computed, in order (closing in work voxels, fill,
+  //! voxel genus, volume of the level's voxels in mL, whether it was meshed); a later call can list a closing again
+  struct MaskCandidateReport {
+    double closing_voxels = 0.0;
+    std::string fill;
+    std::int64_t voxel_genus = -1;
+    double volume_ml = 0.0;
+    bool meshed = false;
+  };
+  std::vector<MaskCandidateReport> mask_candidates;
   std::int64_t snapped_vertices = 0;     //!< mask-surface: vertices pulled onto a partial mesh (snap_to_parts)
   double snap_max_move_mm = 0.0;         //!< mask-surface: largest pull
   std::int64_t untangled_pairs = 0;      //!< stitch: crossing face pairs of the zipped surface before untangling
   double untangle_max_move_mm = 0.0;     //!< stitch: largest untangling move
+  //! stitch: crossing pairs untangling left; the zipped surface then bounds a solid only by its winding number and is
+  //! meshed again through its mask (stitch_resurfaced) whatever its angles
+  std::int64_t stitch_tangled_pairs = 0;
   bool stitch_resurfaced = false;        //!< stitch: meshed again through its own mask (stitch_resurface_below_deg)
   double stitch_resurface_closing_voxels = 0.0;  //!< stitch: the closing of that mask (work voxels)
-  double stitch_zipped_min_angle_deg = 0.0;  //!< stitch: smallest angle of the zipped, relaxed surface
+  //! stitch: smallest angle of the zipped, relaxed surface (not relaxed when tangled: stitch_tangled_pairs)
+  double stitch_zipped_min_angle_deg = 0.0;
   int smoothing_iterations = 0;          //!< stitch: seam relaxation iterations kept
   double smoothing_max_move_mm = 0.0;
   DihedralStats dihedral;                //!< seam vs rest, on the final surface

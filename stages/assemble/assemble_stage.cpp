@@ -78,6 +78,13 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
                     organ.c_str(), assemble_path_name(r.path), r.volume_mm3 / 1000.0, partial_ml, to_parts.max_mm);
       ctx.warn(text);
     }
+    nlohmann::json candidates = nlohmann::json::array();
+    for (const AssembleResult::MaskCandidateReport& c : r.mask_candidates)
+      candidates.push_back({{"closing_voxels", c.closing_voxels},
+                            {"fill", c.fill},
+                            {"voxel_genus", c.voxel_genus},
+                            {"volume_ml", c.volume_ml},
+                            {"meshed", c.meshed}});
     organs.push_back(
         {{"organ", organ},
          {"path", assemble_path_name(r.path)},
@@ -86,6 +93,7 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
          {"mask_seam_fill", r.mask_seam_fill},
          {"mask_grid_voxel_mm", r.mask_grid_voxel_mm},
          {"mask_grid_voxels", r.mask_grid_voxels},
+         {"mask_candidates", candidates},
          {"mask_snapped_vertices", r.snapped_vertices},
          {"mask_snap_max_move_mm", r.snap_max_move_mm},
          {"spheres", parts.size()},
@@ -96,6 +104,7 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
          {"stitched_triangles", r.stitched_triangles},
          {"untangled_pairs", r.untangled_pairs},
          {"untangle_max_move_mm", r.untangle_max_move_mm},
+         {"stitch_tangled_pairs", r.stitch_tangled_pairs},
          {"stitch_zipped_min_angle_deg", r.stitch_zipped_min_angle_deg},
          {"stitch_resurfaced", r.stitch_resurfaced},
          {"stitch_resurface_closing_voxels", r.stitch_resurface_closing_voxels},

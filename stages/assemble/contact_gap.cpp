@@ -64,6 +64,45 @@ std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vect
   return out;
 }
 
+std::vector<std::vector<ClosestOnOther>> closest_on_meshes(const std::vector<PartialMesh>& from,
+                                                           const std::vector<PartialMesh>& targets) {
+  for (std::size_t m = 0; m < from.size(); ++m)
+    if (from[m].is_static.size() != from[m].vertices_lps_mm.size())
+      throw InvalidInput("closest_on_meshes: mesh " + std::to_string(m) + " has " +
+                         std::to_string(from[m].is_static.size()) + " static flags for " +
+                         std::to_string(from[m].vertices_lps_mm.size()) + " vertices");
+  std::vector<std::vector<ClosestOnOther>> out(from.size());
+  for (std::size_t m = 0; m < from.size(); ++m) out[m].resize(from[m].vertices_lps_mm.size());
+  std::vector<K::Triangle_3> triangles;
+  for (std::size_t o = 0; o < targets.size(); ++o) {
+    const auto& q = targets[o].vertices_lps_mm;
+    for (const Triangle& t : targets[o].triangles) {
+      for (std::int32_t v : t)
+        if (v < 0 || static_cast<std::size_t>(v) >= q.size())
+          throw InvalidInput("closest_on_meshes: target " + std::to_string(o) + ": vertex index " + std::to_string(v) +
+                             " out of range");
+      K::Triangle_3 tri(point(q[static_cast<std::size_t>(t[0])]), point(q[static_cast<std::size_t>(t[1])]),
+                        point(q[static_cast<std::size_t>(t[2])]));
+      if (!tri.is_degenerate()) triangles.push_back(tri);
+    }
+  }
+  if (triangles.empty()) return out;
+  Tree tree(triangles.begin(), triangles.end());
+  tree.accelerate_distance_queries();
+  for (std::size_t m = 0; m < from.size(); ++m)
+    for (std::size_t v = 0; v < from[m].vertices_lps_mm.size(); ++v) {
+      if (!from[m].is_static[v]) continue;
+      const K::Point_3 c = tree.closest_point(point(from[m].vertices_lps_mm[v]));
+      const Vec3 q{c.x(), c.y(), c.z()};
+      out[m][v] = {norm(q - from[m].vertices_lps_mm[v]), q};
+    }
+  return out;
+}
+
+std::vector<ClosestOnOther> closest_on_meshes(const PartialMesh& from, const std::vector<PartialMesh>& targets) {
+  return std::move(closest_on_meshes(std::vector<PartialMesh>{from}, targets).front());
+}
+
 ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
   const std::vector<std::vector<ClosestOnOther>> closest = closest_on_other_meshes(meshes);
   ContactGap g;

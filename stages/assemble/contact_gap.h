@@ -28,6 +28,14 @@ struct ClosestOnOther {
 //! (CGAL AABB tree). \throw psm::InvalidInput when a mesh's flags or indices do not fit its vertices.
 std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vector<PartialMesh>& meshes);
 
+//! Per vertex of `from` (#V), the exact closest point of every static vertex on the triangles of `targets` (their
+//! static flags are not read; CGAL AABB tree); distance -1 where none. \throw psm::InvalidInput as above.
+std::vector<ClosestOnOther> closest_on_meshes(const PartialMesh& from, const std::vector<PartialMesh>& targets);
+
+//! The same for several meshes against one set of targets (one tree): per mesh of `from`, per vertex.
+std::vector<std::vector<ClosestOnOther>> closest_on_meshes(const std::vector<PartialMesh>& from,
+                                                           const std::vector<PartialMesh>& targets);
+
 //! The contact gap of `meshes` (exact closest points on the other meshes' triangles, CGAL AABB tree). A single mesh,
 //! or meshes without static vertices, have none. \throw psm::InvalidInput when a mesh's flags or indices do not fit
 //! its vertices.

@@ -174,8 +174,13 @@ void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm
   field.voxels.resize(mask.voxels.size());
   for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = mask.voxels[i] ? 1.0f : 0.0f;
   blur(field, o.blur_sigma_voxels);
-  for (std::size_t i = 0; i < field.voxels.size(); ++i) mask.voxels[i] = field.voxels[i] >= 0.5f ? 1 : 0;
+  std::int64_t level_voxels = 0;
+  for (std::size_t i = 0; i < field.voxels.size(); ++i) {
+    mask.voxels[i] = field.voxels[i] >= 0.5f ? 1 : 0;
+    level_voxels += mask.voxels[i];
+  }
   result.prescreen_genus = voxel_genus(mask, 26, scratch.voxels.seen);
+  result.level_voxels = level_voxels;
 }
 
 //! Meshes the 0.5 level of `field` inside the sphere around [lo, hi] (LPS mm) grown by `margin`; fills result.surface
@@ -258,6 +263,8 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   if (closings.empty()) closings.push_back(o.closing_mm);
   for (double c : closings)
     if (!(c >= 0.0)) throw InvalidInput("surface_from_union_mask: closing radius " + std::to_string(c) + " mm");
+  if (o.skip_if_handles && !std::is_sorted(closings.begin(), closings.end()))
+    throw InvalidInput("surface_from_union_mask: the closing candidates must ascend with skip_if_handles");
   if (o.max_grid_voxels < 0)
     throw InvalidInput("surface_from_union_mask: max_grid_voxels " + std::to_string(o.max_grid_voxels) + " < 0");
   // The grid: the meshes' box plus a margin for the blur and the largest closing, at voxel_mm, or coarser when that
@@ -350,29 +357,86 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   result.grid_voxel_mm = h;
   result.grid_voxels = grid.voxel_count();
   mask_of(0);
-  for (std::size_t c = 0; c < closings.size(); ++c) {
-    // The first fill whose closed field has no handle by the screen, else the one with the fewest (the first on ties).
-    std::size_t best = 0;
-    std::int64_t best_genus = 0;
+  auto finish = [&](std::size_t c, std::size_t f, const MaskSurfaceResult& screen, std::size_t candidate) {
+    result.candidates[candidate].meshed = true;
+    result.prescreen_genus = screen.prescreen_genus;
+    result.level_voxels = screen.level_voxels;
+    result.closing_mm = closings[c];
+    result.seam_fill = fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
+    result.mask_voxels = masks[f]->om.union_voxels + masks[f]->om.seam_voxels;
+  };
+  if (!o.skip_if_handles) {
+    // The first closing, meshed whatever its screen: the first fill without a handle, else the one with the fewest.
+    std::size_t best = 0, best_candidate = 0;
+    MaskSurfaceResult best_screen;
     for (std::size_t f = 0; f < fills.size(); ++f) {
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
-      closed_field(m.om.mask, o, closings[c], &m.dilation, scratch, field, screen);
-      if (f == 0 || screen.prescreen_genus < best_genus)
-        best = f, std::swap(best_field, field), best_genus = screen.prescreen_genus;
-      if (best_genus <= 0) break;
+      closed_field(m.om.mask, o, closings[0], &m.dilation, scratch, field, screen);
+      result.candidates.push_back({closings[0], fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation,
+                                   screen.prescreen_genus, screen.level_voxels});
+      if (f == 0 || screen.prescreen_genus < best_screen.prescreen_genus)
+        best = f, best_candidate = result.candidates.size() - 1, std::swap(best_field, field), best_screen = screen;
+      if (best_screen.prescreen_genus <= 0) break;
     }
-    result.prescreen_genus = best_genus;
-    result.closing_mm = closings[c];
-    result.seam_fill = fills[best].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
-    result.mask_voxels = masks[best]->om.union_voxels + masks[best]->om.seam_voxels;
-    if (o.skip_if_handles && result.prescreen_genus > 0 && !(c == 0 && o.mesh_first_candidate)) {
-      result.screened_out.emplace_back(closings[c], result.prescreen_genus);
-      continue;
-    }
+    finish(0, best, best_screen, best_candidate);
     mesh_field(best_field, o, lo, hi, margin, result);
-    break;
+    return result;
   }
+  // Screened: every fill climbs the closings until its closed field has no handle by the screen; of those fields the
+  // one with the fewest voxels (the least volume added) is meshed. A closing adds to what a smaller one gave, so a
+  // fill stops climbing once it holds as many voxels as the best field found (the CT, 2026-12-25: the bridges keep a
+  // handle at 1.5 voxels in three runs of four with seeds 0.05 mm apart, where the dilation fill adds 6 % to the
+  // partial meshes, and close at 2.25 voxels with 0.5-2.6 %).
+  std::vector<bool> climbing(fills.size(), true);
+  bool found = false;
+  std::size_t best_c = 0, best_f = 0, best_candidate = 0;
+  MaskSurfaceResult best_screen;
+  for (std::size_t c = 0; c < closings.size(); ++c) {
+    std::size_t fewest_f = 0, fewest_candidate = 0;
+    MaskSurfaceResult fewest;  // the fill with the fewest handles at this closing
+    bool any = false;
+    for (std::size_t f = 0; f < fills.size(); ++f) {
+      if (!climbing[f]) continue;
+      // The dilation fill is computed only when the fills before it leave handles at this closing.
+      if (f > 0 && !masks[f] && !(any && fewest.prescreen_genus > 0)) continue;
+      const UnionMaskCache::Entry& m = mask_of(f);
+      MaskSurfaceResult screen;
+      closed_field(m.om.mask, o, closings[c], &m.dilation, scratch, field, screen);
+      const SeamFill fill = fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
+      result.candidates.push_back({closings[c], fill, screen.prescreen_genus, screen.level_voxels});
+      const bool fewer = !any || screen.prescreen_genus < fewest.prescreen_genus;
+      if (fewer) fewest_f = f, fewest_candidate = result.candidates.size() - 1, fewest = screen;
+      any = true;
+      if (found && screen.level_voxels >= best_screen.level_voxels) {
+        climbing[f] = false;  // cannot do better at a larger closing
+      } else if (screen.prescreen_genus <= 0) {
+        climbing[f] = false;
+        found = true, best_c = c, best_f = f, best_candidate = result.candidates.size() - 1, best_screen = screen;
+        std::swap(best_field, field);
+      } else if (!found && fewer) {
+        std::swap(best_field, field);  // held for mesh_first_candidate until a field without handles turns up
+      }
+    }
+    // A fill not computed yet (the dilation fill, while the bridges close) is not needed once a field is found.
+    for (std::size_t f = 0; f < fills.size(); ++f)
+      if (found && !masks[f]) climbing[f] = false;
+    if (!found && c == 0 && o.mesh_first_candidate) {
+      // The screen is conservative (an edge-only voxel contact counts as a handle): the first closing is meshed.
+      finish(0, fewest_f, fewest, fewest_candidate);
+      mesh_field(best_field, o, lo, hi, margin, result);
+      return result;
+    }
+    if (!found && any) result.screened_out.emplace_back(closings[c], fewest.prescreen_genus);
+    if (std::none_of(climbing.begin(), climbing.end(), [](bool b) { return b; })) break;
+  }
+  if (!found) {
+    result.closing_mm = closings.back();
+    result.prescreen_genus = result.screened_out.empty() ? -1 : result.screened_out.back().second;
+    return result;  // no surface: every candidate keeps handles by the screen
+  }
+  finish(best_c, best_f, best_screen, best_candidate);
+  mesh_field(best_field, o, lo, hi, margin, result);
   return result;
 }
 

@@ -34,16 +34,26 @@ struct MaskSurfaceOptions {
   double facet_distance_rel = 0.2;  //!< surface approximation bound, relative to voxel_mm
   double facet_angle_deg = 25.0;    //!< minimum facet angle the mesher aims for (CGAL needs <= 30 to terminate)
   //! surface_from_union_mask: closing radii (mm) to try in this order instead of closing_mm alone; the union is
-  //! rasterised and its dilation distance computed once for all of them.
+  //! rasterised and its dilation distance computed once for all of them. Ascending with skip_if_handles.
   std::vector<double> closing_candidates_mm;
   //! Skip the (expensive) meshing of a closing whose blurred mask already has handles by its voxels (voxel_genus of
-  //! the voxels at or above the 0.5 level, closed cubes) and go on to the next candidate. Without it the first
-  //! candidate is meshed. When every candidate is skipped the result has no surface (and the last candidate's
-  //! prescreen_genus > 0).
+  //! the voxels at or above the 0.5 level, closed cubes) and go on to the next candidate: each seam fill climbs the
+  //! closings until its field has no handle, and of those fields the one with the fewest voxels at the level is
+  //! meshed (a fill stops climbing once it holds as many as the best found). Without it the first candidate is
+  //! meshed. When every candidate is skipped the result has no surface (and the last candidate's prescreen_genus > 0).
   bool skip_if_handles = false;
   //! With skip_if_handles: mesh the first candidate whatever the screen says (it is conservative: an edge-only voxel
   //! contact counts as a handle that the blurred level may not have).
   bool mesh_first_candidate = false;
+};
+
+//! One closed field that surface_from_union_mask computed: its closing, seam fill, screen and size.
+struct MaskCandidate {
+  double closing_mm = 0.0;
+  SeamFill fill = SeamFill::Dilation;  //!< Dilation or Bridges
+  std::int64_t voxel_genus = -1;       //!< the screen (voxel_genus of the level's voxels)
+  std::int64_t level_voxels = 0;       //!< voxels at or above the 0.5 level of the blurred field
+  bool meshed = false;                 //!< the field the surface was meshed from
 };
 
 struct MaskSurfaceResult {
@@ -57,6 +67,10 @@ struct MaskSurfaceResult {
   double closing_mm = 0.0;            //!< the closing radius of the surface (or of the last candidate screened)
   //! skip_if_handles: the candidates skipped, (closing radius mm, voxel genus) in order.
   std::vector<std::pair<double, std::int64_t>> screened_out;
+  std::int64_t level_voxels = 0;  //!< the meshed field's voxels at or above its 0.5 level (grid voxels)
+  //! Every closed field computed, in order; the meshed one is flagged (with skip_if_handles and a handle-free field:
+  //! the handle-free one with the fewest level_voxels).
+  std::vector<MaskCandidate> candidates;
 };
 
 //! The union mask of one set of partial meshes and its dilations (DilationLevels), kept between surface_from_union_mask

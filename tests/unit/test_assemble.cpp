@@ -1020,3 +1020,147 @@ TEST_CASE("assemble: contact bridges fill the gap between two facing contact pat
   none.voxels.pop_back();
   CHECK_THROWS_WITH(add_contact_bridges(none, parts, {.max_length_mm = 1.0}), Catch::Contains("do not fit its grid"));
 }
+
+// The screened mask surface climbs the closings with each seam fill and meshes, of the fields without a handle by the
+// screen, the one that adds the least volume. A groove cut across both contact patches (the meshes pushed apart there,
+// their static flags cleared) splits the contact in two, so the contact bridges leave a tunnel through it at small
+// closings, which the dilation fill (voxels near both meshes) closes at once and the bridges only at a wider closing.
+TEST_CASE("assemble: the screened mask surface meshes the handle-free field of least volume", "[assemble]") {
+  const test::ContactFixture& f = test::contact_fixture("two");
+  std::vector<PartialMesh> parts = partial_meshes_of(f.deformed, 0);
+  Vec3 centre{0, 0, 0};
+  double n = 0;
+  for (const PartialMesh& p : parts)
+    for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v)
+      if (p.is_static[v]) centre = centre + p.vertices_lps_mm[v], n += 1;
+  REQUIRE(n > 0);
+  centre = (1.0 / n) * centre;
+  double patch = 0.0;
+  for (const PartialMesh& p : parts)
+    for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v)
+      if (p.is_static[v]) patch = std::max(patch, norm(p.vertices_lps_mm[v] - centre));
+  // The dimple: within hole_mm of the centre each mesh is pushed back toward its own centroid, by up to depth_mm.
+  // The groove: within groove_mm of a plane through the centre and the axis between the meshes each mesh is pushed
+  // back toward its own centroid, by up to depth_mm, and loses its static flags there.
+  Vec3 own[2];
+  for (int m = 0; m < 2; ++m) {
+    own[m] = {0, 0, 0};
+    for (const Vec3& x : parts[static_cast<std::size_t>(m)].vertices_lps_mm) own[m] = own[m] + x;
+    own[m] = (1.0 / static_cast<double>(parts[static_cast<std::size_t>(m)].vertices_lps_mm.size())) * own[m];
+  }
+  const Vec3 axis = (1.0 / norm(own[1] - own[0])) * (own[1] - own[0]);
+  Vec3 side = cross(axis, Vec3{1, 0, 0});
+  if (norm(side) < 0.5) side = cross(axis, Vec3{0, 1, 0});
+  side = (1.0 / norm(side)) * side;
+  const double groove_mm = 1.5 * f.voxel_mm, depth_mm = 2.0 * f.voxel_mm;
+  std::int64_t cleared = 0;
+  for (int m = 0; m < 2; ++m) {
+    PartialMesh& p = parts[static_cast<std::size_t>(m)];
+    const Vec3 back = (m == 0 ? -1.0 : 1.0) * axis;
+    for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v) {
+      const Vec3 d = p.vertices_lps_mm[v] - centre;
+      const double off = std::abs(dot(d, side));
+      if (off >= groove_mm || norm(d) > 1.5 * patch) continue;
+      const double t = off / groove_mm;
+      p.vertices_lps_mm[v] = p.vertices_lps_mm[v] + depth_mm * (1.0 - t * t) * back;
+      if (p.is_static[v]) p.is_static[v] = 0, ++cleared;
+    }
+  }
+  const double h = f.voxel_mm;
+  const MaskSurfaceOptions o{.voxel_mm = 0.5 * h,
+                             .seam_gap_mm = 3.0 * h,
+                             .seam_anchor_mm = 0.0,
+                             .seam_fill = SeamFill::BridgesFirst,
+                             .bridge_length_mm = 3.0 * h,
+                             .closing_candidates_mm = {0.25 * h, 0.5 * h, 1.0 * h, 1.5 * h, 2.25 * h, 3.0 * h},
+                             .skip_if_handles = true};
+  const MaskSurfaceResult r = surface_from_union_mask(parts, o);
+  std::cout << "screened mask surface, contact patch radius " << patch << " mm, groove " << groove_mm << " mm ("
+            << cleared << " static flags cleared): candidates";
+  for (const MaskCandidate& c : r.candidates)
+    std::cout << " " << (c.fill == SeamFill::Bridges ? "bridges" : "dilation") << " at " << c.closing_mm / h
+              << " voxels: genus " << c.voxel_genus << ", " << c.level_voxels << " voxels;";
+  std::cout << " meshed " << (r.seam_fill == SeamFill::Bridges ? "bridges" : "dilation") << " at " << r.closing_mm / h
+            << " voxels\n";
+  // Measured (2026-12-25): bridges genus 1 at 0.25, 0.5 and 1 voxel, genus 0 at 1.5 (38 445 voxels); the dilation
+  // fill genus 0 at 0.25 (41 816), which the first handle-free field alone would have meshed.
+  REQUIRE(r.candidates.size() >= 3);
+  CHECK(r.candidates[0].fill == SeamFill::Bridges);
+  CHECK(r.candidates[0].voxel_genus > 0);
+  CHECK(r.candidates[1].fill == SeamFill::Dilation);
+  CHECK(r.candidates[1].voxel_genus == 0);
+  CHECK(r.seam_fill == SeamFill::Bridges);
+  CHECK(r.closing_mm > o.closing_candidates_mm[0]);
+  CHECK(r.prescreen_genus == 0);
+  std::int64_t least = std::numeric_limits<std::int64_t>::max();
+  for (const MaskCandidate& c : r.candidates)
+    if (c.voxel_genus <= 0) least = std::min(least, c.level_voxels);
+  CHECK(r.level_voxels == least);
+  CHECK(r.level_voxels < r.candidates[1].level_voxels);
+  // Here the bridges close before they hold the dilation fill's voxels, so nothing is computed past the meshed field,
+  // and that field alone is flagged.
+  CHECK(r.candidates.back().closing_mm == r.closing_mm);
+  CHECK(r.candidates.back().meshed);
+  CHECK(std::count_if(r.candidates.begin(), r.candidates.end(), [](const MaskCandidate& c) { return c.meshed; }) == 1);
+  // The ladder must ascend for the climbing to stop where it does.
+  MaskSurfaceOptions unsorted = o;
+  unsorted.closing_candidates_mm = {1.0 * h, 0.5 * h};
+  CHECK_THROWS_WITH(surface_from_union_mask(parts, unsorted), Catch::Contains("must ascend"));
+  CHECK(check_surface(r.surface).ok());
+  // The dilation fill's surface at the first closing (what was meshed before) encloses more.
+  MaskSurfaceOptions dilation = o;
+  dilation.seam_fill = SeamFill::Dilation;
+  dilation.skip_if_handles = false;  // the first closing, on the same grid
+  const MaskSurfaceResult d = surface_from_union_mask(parts, dilation);
+  REQUIRE(check_surface(d.surface).ok());
+  CHECK(d.level_voxels == r.candidates[1].level_voxels);
+  const double v_bridges = test::signed_volume(r.surface.vertices_lps_mm, r.surface.triangles);
+  const double v_dilation = test::signed_volume(d.surface.vertices_lps_mm, d.surface.triangles);
+  std::cout << "  enclosed: bridges " << v_bridges << " mm^3, dilation fill " << v_dilation << " mm^3\n";
+  CHECK(v_bridges < v_dilation);
+}
+
+// Where two organs meet, the segment stage can pin vertices as static without recording a contact pair between the
+// organs (repeated set-backs). They face no mesh of their own organ: partial_meshes_of keeps them on the surface when
+// another organ's mesh is nearer than any of their own. Three spheres in a row, the last one taken as another organ.
+TEST_CASE("assemble: static vertices nearer another organ's mesh stay on the organ's surface", "[assemble]") {
+  DeformResult d = test::contact_fixture("three_row").deformed;
+  REQUIRE(d.meshes.size() == 3);
+  const std::vector<PartialMesh> before = partial_meshes_of(d, 0);
+  d.meshes[2].organ = 1;
+  d.organ_contacts.clear();  // no pair recorded between the organs
+  const std::vector<PartialMesh> parts = partial_meshes_of(d, 0);
+  REQUIRE(parts.size() == 2);
+  auto count = [](const PartialMesh& p) { return std::count(p.is_static.begin(), p.is_static.end(), 1); };
+  // The first mesh touches only the middle one: unchanged. The middle one keeps its contact with the first and drops
+  // the one with the third.
+  CHECK(parts[0].is_static == before[0].is_static);
+  auto centroid = [](const std::vector<Vec3>& p) {
+    Vec3 c{0, 0, 0};
+    for (const Vec3& x : p) c = c + x;
+    return (1.0 / static_cast<double>(p.size())) * c;
+  };
+  const Vec3 first = centroid(d.meshes[0].positions_lps_mm), third = centroid(d.meshes[2].positions_lps_mm);
+  std::int64_t toward_first = 0, toward_third = 0;
+  for (std::size_t v = 0; v < before[1].is_static.size(); ++v) {
+    if (!before[1].is_static[v]) continue;
+    const Vec3& x = before[1].vertices_lps_mm[v];
+    const bool first_side = norm(x - first) < norm(x - third);
+    (first_side ? toward_first : toward_third) += 1;
+    INFO("vertex " << v << " at " << x[0] << ", " << x[1] << ", " << x[2]);
+    CHECK(parts[1].is_static[v] == (first_side ? 1 : 0));
+  }
+  CHECK(toward_first > 20);
+  CHECK(toward_third > 20);
+  CHECK(count(parts[1]) == toward_first);
+  // The organ's contact gap is then that of its own contact alone, and its surface is valid.
+  const ContactGap gap = contact_gap(parts);
+  const ContactGap own = contact_gap({before[0], before[1]});
+  std::cout << "two organs: static vertices of the middle mesh " << toward_first + toward_third << " -> "
+            << count(parts[1]) << "; contact gap max " << own.max_mm << " -> " << gap.max_mm << " mm, "
+            << own.volume_mm3 << " -> " << gap.volume_mm3 << " mm^3\n";
+  CHECK(gap.max_mm < own.max_mm + 1e-9);
+  const AssembleResult r =
+      assemble_organ(parts, "first two", {.voxel_mm = test::contact_fixture("three_row").voxel_mm});
+  CHECK(check_surface(r.surface).ok());
+}
