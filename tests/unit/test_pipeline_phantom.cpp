@@ -101,6 +101,15 @@ TEST_CASE("psmesh run on the phantom with liver and kidney: two valid surfaces, 
   INFO(r.err);
   REQUIRE(r.exit_code == 0);
   const auto report = nlohmann::json::parse(test::read_file(out / "report.json"));
+  // Where the organs meet, vertices pinned against the other organ are not seams of their own organ: each organ's
+  // contact gap is that of its own meshes (2026-12-25: largest 4.0 mm liver, 3.7 mm kidney; before, counting the
+  // pins against the other organ, 33.0 and 47.9 mm, and the kidney's surface 23.8 % below its parts plus that gap).
+  for (const auto& organ : report.at("stages")[3].at("metrics").at("organs")) {
+    INFO(organ.at("organ") << ": " << organ.at("contact_gap").dump() << ", path " << organ.at("path") << ", "
+                           << organ.at("volume_vs_parts_and_gap_pct") << " % against parts + gap");
+    CHECK(organ.at("contact_gap").at("max_mm").get<double>() < 8.0);
+    CHECK(std::abs(organ.at("volume_vs_parts_and_gap_pct").get<double>()) < 5.0);
+  }
   const auto& tet = report.at("stages")[4].at("metrics");
   // The organs' surfaces are assembled one organ at a time and may cross (the mask fallback grows each on its own):
   // then the stage meshes them separately and says so; otherwise one conforming mesh holds both regions.
