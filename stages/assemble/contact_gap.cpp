@@ -21,66 +21,15 @@ using Tree = CGAL::AABB_tree<CGAL::AABB_traits<K, Primitive>>;
 
 K::Point_3 point(const Vec3& p) { return {p[0], p[1], p[2]}; }
 
-}  // namespace
-
-std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vector<PartialMesh>& meshes) {
-  for (std::size_t m = 0; m < meshes.size(); ++m) {
-    const PartialMesh& p = meshes[m];
-    if (p.is_static.size() != p.vertices_lps_mm.size())
-      throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + " has " +
-                         std::to_string(p.is_static.size()) + " static flags for " +
-                         std::to_string(p.vertices_lps_mm.size()) + " vertices");
-    for (const Triangle& t : p.triangles)
-      for (std::int32_t v : t)
-        if (v < 0 || static_cast<std::size_t>(v) >= p.vertices_lps_mm.size())
-          throw InvalidInput("closest_on_other_meshes: mesh " + std::to_string(m) + ": vertex index " +
-                             std::to_string(v) + " out of range");
-  }
-  std::vector<std::vector<ClosestOnOther>> out(meshes.size());
-  for (std::size_t m = 0; m < meshes.size(); ++m) {
-    const PartialMesh& p = meshes[m];
-    out[m].resize(p.vertices_lps_mm.size());
-    if (std::none_of(p.is_static.begin(), p.is_static.end(), [](std::uint8_t s) { return s != 0; })) continue;
-    std::vector<K::Triangle_3> others;
-    for (std::size_t o = 0; o < meshes.size(); ++o) {
-      if (o == m) continue;
-      const auto& q = meshes[o].vertices_lps_mm;
-      for (const Triangle& t : meshes[o].triangles) {
-        K::Triangle_3 tri(point(q[static_cast<std::size_t>(t[0])]), point(q[static_cast<std::size_t>(t[1])]),
-                          point(q[static_cast<std::size_t>(t[2])]));
-        if (!tri.is_degenerate()) others.push_back(tri);
-      }
-    }
-    if (others.empty()) continue;
-    Tree tree(others.begin(), others.end());
-    tree.accelerate_distance_queries();
-    for (std::size_t v = 0; v < p.vertices_lps_mm.size(); ++v) {
-      if (!p.is_static[v]) continue;
-      const K::Point_3 c = tree.closest_point(point(p.vertices_lps_mm[v]));
-      const Vec3 q{c.x(), c.y(), c.z()};
-      out[m][v] = {norm(q - p.vertices_lps_mm[v]), q};
-    }
-  }
-  return out;
-}
-
-std::vector<std::vector<ClosestOnOther>> closest_on_meshes(const std::vector<PartialMesh>& from,
-                                                           const std::vector<PartialMesh>& targets) {
-  for (std::size_t m = 0; m < from.size(); ++m)
-    if (from[m].is_static.size() != from[m].vertices_lps_mm.size())
-      throw InvalidInput("closest_on_meshes: mesh " + std::to_string(m) + " has " +
-                         std::to_string(from[m].is_static.size()) + " static flags for " +
-                         std::to_string(from[m].vertices_lps_mm.size()) + " vertices");
+//! The closest point on `targets`' triangles of every static vertex of each mesh of `from` (checked by the callers).
+std::vector<std::vector<ClosestOnOther>> closest_on(const std::vector<const PartialMesh*>& from,
+                                                    const std::vector<const PartialMesh*>& targets) {
   std::vector<std::vector<ClosestOnOther>> out(from.size());
-  for (std::size_t m = 0; m < from.size(); ++m) out[m].resize(from[m].vertices_lps_mm.size());
+  for (std::size_t m = 0; m < from.size(); ++m) out[m].resize(from[m]->vertices_lps_mm.size());
   std::vector<K::Triangle_3> triangles;
-  for (std::size_t o = 0; o < targets.size(); ++o) {
-    const auto& q = targets[o].vertices_lps_mm;
-    for (const Triangle& t : targets[o].triangles) {
-      for (std::int32_t v : t)
-        if (v < 0 || static_cast<std::size_t>(v) >= q.size())
-          throw InvalidInput("closest_on_meshes: target " + std::to_string(o) + ": vertex index " + std::to_string(v) +
-                             " out of range");
+  for (const PartialMesh* target : targets) {
+    const auto& q = target->vertices_lps_mm;
+    for (const Triangle& t : target->triangles) {
       K::Triangle_3 tri(point(q[static_cast<std::size_t>(t[0])]), point(q[static_cast<std::size_t>(t[1])]),
                         point(q[static_cast<std::size_t>(t[2])]));
       if (!tri.is_degenerate()) triangles.push_back(tri);
@@ -90,17 +39,67 @@ std::vector<std::vector<ClosestOnOther>> closest_on_meshes(const std::vector<Par
   Tree tree(triangles.begin(), triangles.end());
   tree.accelerate_distance_queries();
   for (std::size_t m = 0; m < from.size(); ++m)
-    for (std::size_t v = 0; v < from[m].vertices_lps_mm.size(); ++v) {
-      if (!from[m].is_static[v]) continue;
-      const K::Point_3 c = tree.closest_point(point(from[m].vertices_lps_mm[v]));
+    for (std::size_t v = 0; v < from[m]->vertices_lps_mm.size(); ++v) {
+      if (!from[m]->is_static[v]) continue;
+      const K::Point_3 c = tree.closest_point(point(from[m]->vertices_lps_mm[v]));
       const Vec3 q{c.x(), c.y(), c.z()};
-      out[m][v] = {norm(q - from[m].vertices_lps_mm[v]), q};
+      out[m][v] = {norm(q - from[m]->vertices_lps_mm[v]), q};
     }
   return out;
 }
 
+void check_flags(const PartialMesh& p, const char* what, std::size_t m) {
+  if (p.is_static.size() != p.vertices_lps_mm.size())
+    throw InvalidInput(std::string(what) + ": mesh " + std::to_string(m) + " has " +
+                       std::to_string(p.is_static.size()) + " static flags for " +
+                       std::to_string(p.vertices_lps_mm.size()) + " vertices");
+}
+
+void check_indices(const PartialMesh& p, const char* what, const char* role, std::size_t m) {
+  for (const Triangle& t : p.triangles)
+    for (std::int32_t v : t)
+      if (v < 0 || static_cast<std::size_t>(v) >= p.vertices_lps_mm.size())
+        throw InvalidInput(std::string(what) + ": " + role + " " + std::to_string(m) + ": vertex index " +
+                           std::to_string(v) + " out of range");
+}
+
+}  // namespace
+
+std::vector<std::vector<ClosestOnOther>> closest_on_other_meshes(const std::vector<PartialMesh>& meshes) {
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    check_flags(meshes[m], "closest_on_other_meshes", m);
+    check_indices(meshes[m], "closest_on_other_meshes", "mesh", m);
+  }
+  std::vector<std::vector<ClosestOnOther>> out(meshes.size());
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const PartialMesh& p = meshes[m];
+    if (std::none_of(p.is_static.begin(), p.is_static.end(), [](std::uint8_t s) { return s != 0; })) {
+      out[m].resize(p.vertices_lps_mm.size());
+      continue;
+    }
+    std::vector<const PartialMesh*> others;
+    for (std::size_t o = 0; o < meshes.size(); ++o)
+      if (o != m) others.push_back(&meshes[o]);
+    out[m] = std::move(closest_on({&p}, others).front());
+  }
+  return out;
+}
+
+std::vector<std::vector<ClosestOnOther>> closest_on_meshes(const std::vector<PartialMesh>& from,
+                                                           const std::vector<PartialMesh>& targets) {
+  std::vector<const PartialMesh*> f, t;
+  for (std::size_t m = 0; m < from.size(); ++m) check_flags(from[m], "closest_on_meshes", m), f.push_back(&from[m]);
+  for (std::size_t o = 0; o < targets.size(); ++o)
+    check_indices(targets[o], "closest_on_meshes", "target", o), t.push_back(&targets[o]);
+  return closest_on(f, t);
+}
+
 std::vector<ClosestOnOther> closest_on_meshes(const PartialMesh& from, const std::vector<PartialMesh>& targets) {
-  return std::move(closest_on_meshes(std::vector<PartialMesh>{from}, targets).front());
+  check_flags(from, "closest_on_meshes", 0);
+  std::vector<const PartialMesh*> t;
+  for (std::size_t o = 0; o < targets.size(); ++o)
+    check_indices(targets[o], "closest_on_meshes", "target", o), t.push_back(&targets[o]);
+  return std::move(closest_on({&from}, t).front());
 }
 
 ContactGap contact_gap(const std::vector<PartialMesh>& meshes) {
