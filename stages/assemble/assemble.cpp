@@ -411,7 +411,8 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
   const std::vector<double> factors = options.mask_closing_voxels == 0.0
                                           ? std::vector<double>{1.0}
                                           : std::vector<double>{1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0};
-  auto mask_options = [&](std::vector<double> closing_voxels, bool screen, bool mesh_first = false) {
+  auto mask_options = [&](std::vector<double> closing_voxels, bool screen, bool mesh_first = false,
+                          int thin_grow_voxels = -1) {
     for (double& c : closing_voxels) c *= options.mask_closing_voxels * options.voxel_mm;
     return MaskSurfaceOptions{.voxel_mm = options.mask_voxel_rel * options.voxel_mm,
                               .max_grid_voxels = mask_grid_max_voxels(options),
@@ -421,6 +422,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                                                     : options.mask_seam_anchor_voxels * options.voxel_mm,
                               .seam_fill = options.mask_seam_fill,
                               .bridge_length_mm = options.mask_bridge_length_voxels * options.voxel_mm,
+                              .thin_grow_voxels = thin_grow_voxels,
                               .facet_size_rel = 1.0 / options.mask_voxel_rel,       // facets about one work voxel
                               .facet_distance_rel = 0.25 / options.mask_voxel_rel,  // a quarter voxel from the level
                               .closing_candidates_mm = std::move(closing_voxels),
@@ -435,13 +437,13 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     for (const MaskCandidate& c : ms.candidates)
       r.mask_candidates.push_back({c.closing_mm / options.voxel_mm,
                                    c.fill == SeamFill::Bridges ? "bridges" : "dilation", c.voxel_genus,
-                                   static_cast<double>(c.level_voxels) * voxel_ml, c.meshed});
+                                   static_cast<double>(c.level_voxels) * voxel_ml, c.thinned, c.meshed});
     for (const auto& [mm, genus] : ms.screened_out)
       note("mask-surface", "closing " + std::to_string(mm / options.voxel_mm) + " voxels: voxel genus " +
                                std::to_string(genus) + ", not meshed");
     if (ms.surface.triangles.empty()) return false;
     const std::string label = "closing " + std::to_string(ms.closing_mm / options.voxel_mm) + " voxels: ";
-    meshed.push_back(ms.closing_mm);
+    if (!ms.thinned) meshed.push_back(ms.closing_mm);  // the unscreened pass meshes whole closings only
     const SurfaceCheck c = check_surface(ms.surface);
     if (!c.ok()) {
       note("mask-surface", label + c.problems());
@@ -470,6 +472,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     r.mask_grid_voxel_mm = ms.grid_voxel_mm;
     r.mask_grid_voxels = ms.grid_voxels;
     r.mask_seam_fill = ms.seam_fill == SeamFill::Bridges ? "bridges" : "dilation";
+    r.mask_closing_thinned = ms.thinned;
     return true;
   };
   try {
@@ -479,10 +482,23 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
       // The configured closing is always meshed when no fill is free of handles there (as without the screen); else
       // the handle-free field of least volume, which may be a wider closing's. Should that surface fail, the closings
       // up to it are dropped here and come back only in the unscreened pass below.
-      MaskSurfaceResult ms = surface_from_union_mask(meshes, mask_options(left, true, meshed.empty()), &mask_cache);
+      MaskSurfaceResult ms = surface_from_union_mask(
+          meshes, mask_options(left, true, left.size() == factors.size(), options.mask_thin_grow_voxels), &mask_cache);
       const bool screened_out = ms.surface.triangles.empty();
       done = accept(ms);
       if (screened_out) break;
+      if (!done && ms.thinned && ms.prescreen_genus <= 0) {
+        // The screen counts a sheet's edge-only voxel contacts as closed, which the meshed level may open: the same
+        // closing once more with the sheets a voxel thicker (MR02's liver, 2026-12-25: genus 1 at 3 voxels with one
+        // layer, genus 0 with two).
+        const double factor = ms.closing_mm / (options.mask_closing_voxels * options.voxel_mm);
+        note("mask-surface", "closing " + std::to_string(factor * options.mask_closing_voxels) +
+                                 " voxels: thinned again with sheets grown by " +
+                                 std::to_string(options.mask_thin_grow_voxels + 1) + " voxels");
+        MaskSurfaceResult again = surface_from_union_mask(
+            meshes, mask_options({factor}, true, false, options.mask_thin_grow_voxels + 1), &mask_cache);
+        done = accept(again);
+      }
       std::erase_if(
           left, [&](double f) { return f * options.mask_closing_voxels * options.voxel_mm <= ms.closing_mm + 1e-12; });
     }

@@ -39,6 +39,7 @@ struct AssembleResult {
   std::vector<std::int32_t> seam_vertices;  //!< into surface: stitch: loop vertices; union: corefinement vertices
   double mask_closing_voxels = 0.0;      //!< mask-surface: the closing radius that gave a valid surface
   std::string mask_seam_fill;            //!< mask-surface: the seam fill of that surface ("dilation", "bridges")
+  bool mask_closing_thinned = false;     //!< mask-surface: the closing thinned to the sheets that close tunnels
   double mask_grid_voxel_mm = 0.0;       //!< mask-surface: the union mask's grid spacing (assemble.mask_max_mvoxels)
   std::int64_t mask_grid_voxels = 0;     //!< mask-surface: its voxel count
   //! mask-surface: every closed field the mask surface's calls computed, in order (closing in work voxels, fill,
@@ -48,6 +49,7 @@ struct AssembleResult {
     std::string fill;
     std::int64_t voxel_genus = -1;
     double volume_ml = 0.0;
+    bool thinned = false;  //!< the closing's fill thinned to the sheets that close tunnels
     bool meshed = false;
   };
   std::vector<MaskCandidateReport> mask_candidates;

@@ -88,6 +88,9 @@ struct AssembleOptions {
   double mask_max_mvoxels = 100.0;
   double mask_seam_gap_voxels = 3.0;
   double mask_closing_voxels = 1.5;
+  //! Mask fallback: thin the closing's fill back to the union mask where it has no topological role, keeping the
+  //! sheets that close its tunnels, grown by this many mask voxels on each side; < 0 = off (the whole closing).
+  int mask_thin_grow_voxels = 1;
   //! Mask fallback: >= 0 limits the seam fill to within (mask_seam_gap_voxels + this) voxels of the static vertices
   //! of two meshes, so it fills the gaps between contact patches but not the open creases beyond their rims
   //! (MaskSurfaceOptions::seam_anchor_mm); < 0 = the seam fill wherever two meshes are close. With 0 instead of off
@@ -157,6 +160,8 @@ struct AssembleOptions {
                  "mask fallback: longest contact bridge"),
             real("mask_closing_voxels", mask_closing_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: morphological closing radius (removes thin tunnels)"),
+            integer("mask_thin_grow_voxels", mask_thin_grow_voxels, -1, 10, "mask voxels",
+                    "mask fallback: keep of the closing only the sheets that close tunnels, grown by this; -1 = off"),
             real("mask_snap_reach_voxels", mask_snap_reach_voxels, 0.0, 100.0, "voxels",
                  "mask fallback: pull the surface back onto the partial meshes within this reach; 0 = off"),
             real("mask_snap_min_angle_deg", mask_snap_min_angle_deg, 0.0, 59.0, "deg",

@@ -84,6 +84,7 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
                             {"fill", c.fill},
                             {"voxel_genus", c.voxel_genus},
                             {"volume_ml", c.volume_ml},
+                            {"thinned", c.thinned},
                             {"meshed", c.meshed}});
     organs.push_back(
         {{"organ", organ},
@@ -91,6 +92,7 @@ void AssembleStage::run(PipelineData& data, StageContext& ctx) const {
          {"fallback_reason", r.fallback_reason},
          {"mask_closing_voxels", r.mask_closing_voxels},
          {"mask_seam_fill", r.mask_seam_fill},
+         {"mask_closing_thinned", r.mask_closing_thinned},
          {"mask_grid_voxel_mm", r.mask_grid_voxel_mm},
          {"mask_grid_voxels", r.mask_grid_voxels},
          {"mask_candidates", candidates},

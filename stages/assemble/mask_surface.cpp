@@ -111,7 +111,7 @@ void blur(Volume& v, double sigma) {
 //! fresh grids per closing were paged in anew each time (MR05's liver, 79 M voxels: a quarter of the stage's time).
 struct UnionMaskCache::Scratch {
   VoxelScratch voxels;
-  Mask mask;
+  Mask mask, keep;  //!< the closed mask (then its level); the unclosed one with its cavities filled (thinning)
   Volume field, best_field;
 };
 
@@ -162,25 +162,66 @@ std::int64_t keep_largest_component(SurfaceMesh& m) {
   return std::max<std::int64_t>(0, roots - 1);
 }
 
+//! `f` (its storage reused) = `m` blurred; `m` becomes the voxels of its 0.5 level with their cavities filled, and f is
+//! set to 1 in those (the blur can seal a narrow pocket into a cavity, which the Euler count would take for a handle
+//! less, and the mesher would mesh as an inner wall).
+void blur_to_level(Mask& m, const MaskSurfaceOptions& o, VoxelScratch& scratch, Volume& f) {
+  f.grid = m.grid;
+  f.voxels.resize(m.voxels.size());
+  for (std::size_t i = 0; i < f.voxels.size(); ++i) f.voxels[i] = m.voxels[i] ? 1.0f : 0.0f;
+  blur(f, o.blur_sigma_voxels);
+  for (std::size_t i = 0; i < f.voxels.size(); ++i) m.voxels[i] = f.voxels[i] >= 0.5f ? 1 : 0;
+  close_and_fill(m, 0.0, nullptr, scratch);
+  for (std::size_t i = 0; i < f.voxels.size(); ++i)
+    if (m.voxels[i] && f.voxels[i] < 0.5f) f.voxels[i] = 1.0f;
+}
+
 //! The field whose 0.5 level is meshed, into `field` (its storage reused): `in` closed by closing_mm (levels: its
-//! dilations, when the caller has them) with cavities filled, then blurred; sets result.prescreen_genus.
+//! dilations, when the caller has them) with cavities filled, then blurred; sets result.prescreen_genus (the screen of
+//! its level), level_voxels and thinned. With thin (and thin_grow_voxels >= 0) the closing's fill is first thinned back
+//! to `in` (thin_closing_fill: only the sheets that close tunnels stay, grown by thin_grow_voxels); the whole closing
+//! is taken when the blurred thinned field keeps more handles by the screen (the blur can merge across the slits the
+//! thinning opens again).
 void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm, const DilationLevels* levels,
-                  ClosingScratch& scratch, Volume& field, MaskSurfaceResult& result) {
+                  ClosingScratch& scratch, Volume& field, MaskSurfaceResult& result, bool thin = false) {
   Mask& mask = scratch.mask;
-  mask.grid = in.grid;
-  mask.voxels.assign(in.voxels.begin(), in.voxels.end());
-  close_and_fill(mask, closing_mm, levels, scratch.voxels);
-  field.grid = mask.grid;
-  field.voxels.resize(mask.voxels.size());
-  for (std::size_t i = 0; i < field.voxels.size(); ++i) field.voxels[i] = mask.voxels[i] ? 1.0f : 0.0f;
-  blur(field, o.blur_sigma_voxels);
-  std::int64_t level_voxels = 0;
-  for (std::size_t i = 0; i < field.voxels.size(); ++i) {
-    mask.voxels[i] = field.voxels[i] >= 0.5f ? 1 : 0;
-    level_voxels += mask.voxels[i];
+  auto close = [&] {
+    mask.grid = in.grid;
+    mask.voxels.assign(in.voxels.begin(), in.voxels.end());
+    close_and_fill(mask, closing_mm, levels, scratch.voxels);
+  };
+  auto screen = [&] {
+    blur_to_level(mask, o, scratch.voxels, field);
+    result.prescreen_genus = voxel_genus(mask, 26, scratch.voxels.seen);
+    std::int64_t level_voxels = 0;
+    for (const auto v : mask.voxels) level_voxels += v != 0;
+    result.level_voxels = level_voxels;
+  };
+  close();
+  result.thinned = false;
+  if (thin && o.thin_grow_voxels >= 0 && closing_mm > 0.0) {
+    Mask& keep = scratch.keep;  // `in` with its cavities filled
+    keep.grid = in.grid;
+    keep.voxels.assign(in.voxels.begin(), in.voxels.end());
+    close_and_fill(keep, 0.0, nullptr, scratch.voxels);
+    thin_closing_fill(mask, keep, o.thin_grow_voxels, scratch.voxels);
+    screen();
+    if (result.prescreen_genus <= 0) {
+      result.thinned = true;
+      return;
+    }
+    const std::int64_t thinned_genus = result.prescreen_genus;
+    close();
+    screen();
+    if (result.prescreen_genus < thinned_genus) return;
+    // No fewer handles with the whole closing: the thinned field, which adds less, is taken.
+    close();
+    thin_closing_fill(mask, keep, o.thin_grow_voxels, scratch.voxels);
+    screen();
+    result.thinned = true;
+    return;
   }
-  result.prescreen_genus = voxel_genus(mask, 26, scratch.voxels.seen);
-  result.level_voxels = level_voxels;
+  screen();
 }
 
 //! Meshes the 0.5 level of `field` inside the sphere around [lo, hi] (LPS mm) grown by `margin`; fills result.surface
@@ -362,6 +403,7 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     result.prescreen_genus = screen.prescreen_genus;
     result.level_voxels = screen.level_voxels;
     result.closing_mm = closings[c];
+    result.thinned = screen.thinned;
     result.seam_fill = fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
     result.mask_voxels = masks[f]->om.union_voxels + masks[f]->om.seam_voxels;
   };
@@ -372,9 +414,9 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     for (std::size_t f = 0; f < fills.size(); ++f) {
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
-      closed_field(m.om.mask, o, closings[0], &m.dilation, scratch, field, screen);
+      closed_field(m.om.mask, o, closings[0], &m.dilation, scratch, field, screen, true);
       result.candidates.push_back({closings[0], fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation,
-                                   screen.prescreen_genus, screen.level_voxels});
+                                   screen.prescreen_genus, screen.level_voxels, screen.thinned});
       if (f == 0 || screen.prescreen_genus < best_screen.prescreen_genus)
         best = f, best_candidate = result.candidates.size() - 1, std::swap(best_field, field), best_screen = screen;
       if (best_screen.prescreen_genus <= 0) break;
@@ -402,9 +444,9 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
       if (f > 0 && !masks[f] && !(any && fewest.prescreen_genus > 0)) continue;
       const UnionMaskCache::Entry& m = mask_of(f);
       MaskSurfaceResult screen;
-      closed_field(m.om.mask, o, closings[c], &m.dilation, scratch, field, screen);
+      closed_field(m.om.mask, o, closings[c], &m.dilation, scratch, field, screen, true);
       const SeamFill fill = fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
-      result.candidates.push_back({closings[c], fill, screen.prescreen_genus, screen.level_voxels});
+      result.candidates.push_back({closings[c], fill, screen.prescreen_genus, screen.level_voxels, screen.thinned});
       const bool fewer = !any || screen.prescreen_genus < fewest.prescreen_genus;
       if (fewer) fewest_f = f, fewest_candidate = result.candidates.size() - 1, fewest = screen;
       any = true;

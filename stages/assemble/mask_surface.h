@@ -29,6 +29,11 @@ struct MaskSurfaceOptions {
   SeamFill seam_fill = SeamFill::Dilation;
   double bridge_length_mm = 3.0;    //!< Bridges / BridgesFirst: longest contact bridge (contact_bridges.h), > 0
   double closing_mm = 1.0;          //!< morphological closing radius (removes thin tunnels); cavities are always filled
+  //! surface_from_union_mask: >= 0: the closing's fill is thinned back to the union mask (thin_closing_fill: only
+  //! the sheets that close tunnels stay, grown by this many voxels), and the whole closing is taken only when that
+  //! keeps more handles by the screen. < 0: the whole closing (which also fills every concavity narrower than its
+  //! ball). surface_of_mask does not thin.
+  int thin_grow_voxels = -1;
   double blur_sigma_voxels = 0.7;   //!< Gaussian blur of the mask before the 0.5 level is meshed; 0 = none
   double facet_size_rel = 1.0;      //!< Delaunay ball radius bound, relative to voxel_mm
   double facet_distance_rel = 0.2;  //!< surface approximation bound, relative to voxel_mm
@@ -53,6 +58,7 @@ struct MaskCandidate {
   SeamFill fill = SeamFill::Dilation;  //!< Dilation or Bridges
   std::int64_t voxel_genus = -1;       //!< the screen (voxel_genus of the level's voxels)
   std::int64_t level_voxels = 0;       //!< voxels at or above the 0.5 level of the blurred field
+  bool thinned = false;                //!< the closing's fill thinned to what the topology needs
   bool meshed = false;                 //!< the field the surface was meshed from
 };
 
@@ -65,6 +71,7 @@ struct MaskSurfaceResult {
   SeamFill seam_fill = SeamFill::Dilation;  //!< the fill of the surface (Dilation or Bridges)
   std::int64_t prescreen_genus = -1;  //!< voxel_genus of the closed, blurred mask at the 0.5 level (-1: not computed)
   double closing_mm = 0.0;            //!< the closing radius of the surface (or of the last candidate screened)
+  bool thinned = false;               //!< the surface's closing was thinned (thin_grow_voxels)
   //! skip_if_handles: the candidates skipped, (closing radius mm, voxel genus) in order.
   std::vector<std::pair<double, std::int64_t>> screened_out;
   std::int64_t level_voxels = 0;  //!< the meshed field's voxels at or above its 0.5 level (grid voxels)

@@ -6,6 +6,8 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <cstdlib>
+#include <deque>
 #include <string>
 #include <utility>
 #include <vector>
@@ -134,7 +136,136 @@ std::int64_t genus_26(const Mask& m, std::vector<std::uint8_t>& seen) {
   return components(m, 26, seen) - (v - e + f - c);
 }
 
+//! The 3x3x3 neighbourhood as bits, position (di + 1) + 3 (dj + 1) + 9 (dk + 1); the centre is bit 13.
+constexpr int kCentre = 13;
+
+struct NeighbourTables {
+  std::array<std::uint32_t, 27> adj26{}, adj6{};  //!< the positions 26- / 6-adjacent to each position
+  std::uint32_t n18 = 0, n6 = 0;                  //!< the 18- and 6-neighbours of the centre
+  NeighbourTables() {
+    for (int p = 0; p < 27; ++p)
+      for (int q = 0; q < 27; ++q) {
+        if (p == q) continue;
+        const int d[3] = {std::abs(p % 3 - q % 3), std::abs(p / 3 % 3 - q / 3 % 3), std::abs(p / 9 - q / 9)};
+        if (d[0] <= 1 && d[1] <= 1 && d[2] <= 1) adj26[p] |= 1u << q;
+        if (d[0] + d[1] + d[2] == 1) adj6[p] |= 1u << q;
+      }
+    for (int q = 0; q < 27; ++q) {
+      const int d = std::abs(q % 3 - 1) + std::abs(q / 3 % 3 - 1) + std::abs(q / 9 - 1);
+      if (d >= 1 && d <= 2) n18 |= 1u << q;
+      if (d == 1) n6 |= 1u << q;
+    }
+  }
+};
+
+//! The component of `set` that holds the lowest bit of `seed`, by the adjacency `adj`.
+std::uint32_t component_of(std::uint32_t seed, std::uint32_t set, const std::array<std::uint32_t, 27>& adj) {
+  std::uint32_t comp = seed & (~seed + 1u), frontier = comp;
+  while (frontier) {
+    std::uint32_t next = 0;
+    for (std::uint32_t f = frontier; f; f &= f - 1u) next |= adj[static_cast<std::size_t>(__builtin_ctz(f))];
+    frontier = next & set & ~comp;
+    comp |= frontier;
+  }
+  return comp;
+}
+
+//! Whether the centre of a 3x3x3 foreground pattern is simple for (26, 6) topology: its foreground neighbours form
+//! one 26-component, and its background 18-neighbours one 6-component (within them) that touches the centre's faces.
+bool is_simple(std::uint32_t pattern, const NeighbourTables& t) {
+  const std::uint32_t fg = pattern & ~(1u << kCentre) & ((1u << 27) - 1u);
+  if (!fg || component_of(fg, fg, t.adj26) != fg) return false;
+  const std::uint32_t bg = ~pattern & t.n18;
+  const std::uint32_t faces = bg & t.n6;
+  if (!faces) return false;
+  const std::uint32_t comp = component_of(faces, bg, t.adj6);
+  return (faces & ~comp) == 0;
+}
+
 }  // namespace
+
+std::int64_t thin_closing_fill(Mask& m, const Mask& keep, int thicken, VoxelScratch& scratch) {
+  if (!(m.grid.size == keep.grid.size) || m.voxels.size() != keep.voxels.size())
+    throw InvalidInput("thin_closing_fill: the mask and the kept mask are on different grids");
+  if (thicken < 0) throw InvalidInput("thin_closing_fill: thicken " + std::to_string(thicken) + " < 0");
+  static const NeighbourTables tables;
+  const Index3 n = m.grid.size;
+  const std::int64_t sj = n[0], sk = n[0] * n[1];
+  // flags: 1 = in m before thinning, 2 = queued
+  std::vector<std::uint8_t>& flags = scratch.reached;
+  flags.assign(m.voxels.size(), 0);
+  for (std::size_t l = 0; l < m.voxels.size(); ++l) {
+    if (keep.voxels[l] && !m.voxels[l])
+      throw InvalidInput("thin_closing_fill: the kept mask is not inside the closed mask");
+    flags[l] = m.voxels[l] ? 1 : 0;
+  }
+  const auto inner = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    return i > 0 && j > 0 && k > 0 && i < n[0] - 1 && j < n[1] - 1 && k < n[2] - 1;
+  };
+  const auto pattern = [&](std::size_t l) {
+    std::uint32_t p = 0;
+    int b = 0;
+    for (std::int64_t dk = -1; dk <= 1; ++dk)
+      for (std::int64_t dj = -1; dj <= 1; ++dj)
+        for (std::int64_t di = -1; di <= 1; ++di, ++b)
+          if (m.voxels[static_cast<std::size_t>(static_cast<std::int64_t>(l) + di + dj * sj + dk * sk)]) p |= 1u << b;
+    return p;
+  };
+  // The fill voxels 6-adjacent to the background, in grid order; removing one queues its fill neighbours, so the
+  // removal goes inward from the background like an erosion that stops at what the topology needs.
+  std::deque<std::size_t> queue;
+  for (std::int64_t k = 1; k + 1 < n[2]; ++k)
+    for (std::int64_t j = 1; j + 1 < n[1]; ++j)
+      for (std::int64_t i = 1; i + 1 < n[0]; ++i) {
+        const auto l = static_cast<std::size_t>(i + j * sj + k * sk);
+        if (!m.voxels[l] || keep.voxels[l]) continue;
+        if (!m.voxels[l - 1] || !m.voxels[l + 1] || !m.voxels[l - sj] || !m.voxels[l + sj] || !m.voxels[l - sk] ||
+            !m.voxels[l + sk])
+          queue.push_back(l), flags[l] |= 2;
+      }
+  while (!queue.empty()) {
+    const std::size_t l = queue.front();
+    queue.pop_front();
+    flags[l] &= static_cast<std::uint8_t>(~2);
+    if (!m.voxels[l] || !is_simple(pattern(l), tables)) continue;
+    m.voxels[l] = 0;
+    for (std::int64_t dk = -1; dk <= 1; ++dk)
+      for (std::int64_t dj = -1; dj <= 1; ++dj)
+        for (std::int64_t di = -1; di <= 1; ++di) {
+          const auto q = static_cast<std::size_t>(static_cast<std::int64_t>(l) + di + dj * sj + dk * sk);
+          const std::int64_t k = static_cast<std::int64_t>(q) / sk, j = static_cast<std::int64_t>(q) % sk / sj,
+                             i = static_cast<std::int64_t>(q) % sj;
+          if (m.voxels[q] && !keep.voxels[q] && !(flags[q] & 2) && inner(i, j, k)) queue.push_back(q), flags[q] |= 2;
+        }
+  }
+  // Grow what is left of the fill by `thicken` layers of 26-neighbours that were in m, each added only when simple, so
+  // that the growth keeps the topology too. (A plain dilation of the sheets bridges the slits beside them, which the
+  // blurred level then keeps as handles: MR01, MR02 and MR05's livers, 2026-12-25.)
+  std::vector<std::size_t> front;
+  for (std::size_t l = 0; l < m.voxels.size(); ++l)
+    if (m.voxels[l] && !keep.voxels[l]) front.push_back(l);
+  std::int64_t left = static_cast<std::int64_t>(front.size());
+  for (int layer = 0; layer < thicken && !front.empty(); ++layer) {
+    std::vector<std::size_t> next;
+    for (const std::size_t l : front) {
+      const std::int64_t k = static_cast<std::int64_t>(l) / sk, j = static_cast<std::int64_t>(l) % sk / sj,
+                         i = static_cast<std::int64_t>(l) % sj;
+      if (!inner(i, j, k)) continue;
+      for (std::int64_t dk = -1; dk <= 1; ++dk)
+        for (std::int64_t dj = -1; dj <= 1; ++dj)
+          for (std::int64_t di = -1; di <= 1; ++di) {
+            const auto q = static_cast<std::size_t>(static_cast<std::int64_t>(l) + di + dj * sj + dk * sk);
+            if (!(flags[q] & 1) || m.voxels[q]) continue;
+            const std::int64_t qk = static_cast<std::int64_t>(q) / sk, qj = static_cast<std::int64_t>(q) % sk / sj,
+                               qi = static_cast<std::int64_t>(q) % sj;
+            if (inner(qi, qj, qk) && is_simple(pattern(q), tables)) m.voxels[q] = 1, next.push_back(q);
+          }
+    }
+    left += static_cast<std::int64_t>(next.size());
+    front = std::move(next);
+  }
+  return left;
+}
 
 int DilationLevels::index_of(double r_mm) const {
   const auto it = std::lower_bound(radii_mm.begin(), radii_mm.end(), r_mm);

@@ -36,6 +36,18 @@ DilationLevels dilation_levels(const Mask& m, std::vector<double> radii_mm, Imag
 //! unstitched contact seams leave, which would otherwise become handles of the surface.
 void close_and_fill(Mask& m, double r_mm, const DilationLevels* levels, VoxelScratch& scratch);
 
+//! Homotopic thinning of a closed mask back toward the mask it was closed from: every voxel of `m` that is not in
+//! `keep` and whose removal changes neither the components nor the handles nor the cavities (a simple point, 26-
+//! connected foreground and 6-connected background, Bertrand and Malandain's test on the 3x3x3 neighbourhood) is
+//! removed, from the background inward, until none is left.
+//! What stays of the closing's fill are the sheets that span the tunnels it closed: a global closing also fills every
+//! concavity narrower than its ball, which has no topological role. The sheets are then grown by `thicken` layers of
+//! 26-neighbours that were in `m`, each added only when simple, so that they survive the blur. `m` keeps the genus,
+//! the components and the cavities it had. `keep` (the unclosed mask with its cavities filled) must lie in `m`.
+//! Returns the fill voxels left (after growing).
+//! \throw psm::InvalidInput when the grids differ, `keep` is not inside `m`, or thicken < 0.
+std::int64_t thin_closing_fill(Mask& m, const Mask& keep, int thicken, VoxelScratch& scratch);
+
 //! Total genus of the foreground voxels from their Euler characteristic, genus = components - chi, for either digital
 //! topology: 26 = the voxels as closed unit cubes (chi = V - E + F - C over the cells of the cube complex; an edge-
 //! or corner-only contact connects), 6 = face adjacency only (chi = voxels - face-adjacent pairs + full 2x2 squares -

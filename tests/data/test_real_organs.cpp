@@ -54,9 +54,10 @@ void check_organs(const std::string& name) {
     CHECK(v.genus == 0);
     CHECK(v.outward);
     CHECK_FALSE(test::cgal_self_intersects(ply.mesh.vertices_lps_mm, ply.mesh.triangles));
-    // Against the partial meshes plus their contact gap: measured -0.2 to +4.5 % on these 15 organs (2026-12-24, the
-    // contact bridges first); issue 4's 1 % is met on 10 of them. The bound catches a runaway fill.
-    CHECK(std::abs(excess) < 8.0);
+    // Against the partial meshes plus their contact gap: measured -2.9 to +0.5 % on these 15 organs (2026-12-25, the
+    // closing thinned back to the union mask; -0.2 to +4.5 % with the whole closing); issue 4's 1 % is met on 12 of
+    // them. The gap counts static vertices pinned far from any other mesh, so it is an upper reference.
+    CHECK(std::abs(excess) < 4.0);
   }
   CHECK(organs == 3);
 }

@@ -27,6 +27,7 @@
 #include "stages/evaluate/metrics.h"
 #include "stages/segment/organ_mask.h"
 #include "stages/segment/quad_sphere.h"
+#include "stages/validate/surface_distance.h"
 #include "support/cgal_oracle.h"
 #include "support/contact_fixtures.h"
 #include "support/test_support.h"
@@ -611,6 +612,31 @@ TEST_CASE("assemble: the union-mask surface alone gives a valid surface near the
               << 100 * (r.volume_mm3 - reference) / reference << " %)\n";
     CHECK(b.volume_mm3 < r.volume_mm3);
     CHECK(std::abs(b.volume_mm3 - reference) < 0.02 * reference);
+    // The closing thinned back to the union mask (the default, 2026-12-25) against the whole closing: it gives back
+    // the creases a closing fills beside the contacts (two: -1.68 against -1.10 %, eight: -0.07 against +0.45 %), and
+    // the partial meshes' free faces stay within a voxel of it (0.62 and 0.68 mm, the whole closing 0.50 and 0.56).
+    CHECK(b.mask_closing_thinned);
+    const AssembleResult whole = assemble_organ(
+        parts, name, {.try_stitch = false, .try_union = false, .mask_thin_grow_voxels = -1, .voxel_mm = f.voxel_mm});
+    CHECK(whole.path == AssemblePath::MaskSurface);
+    CHECK_FALSE(whole.mask_closing_thinned);
+    std::vector<SurfaceMesh> free_parts;
+    for (const PartialMesh& p : parts) {
+      SurfaceMesh m{"", p.vertices_lps_mm, {}};
+      for (const auto& t : p.triangles)
+        if (!p.is_static[t[0]] && !p.is_static[t[1]] && !p.is_static[t[2]]) m.triangles.push_back(t);
+      free_parts.push_back(std::move(m));
+    }
+    double back_thinned = 0.0, back_whole = 0.0;
+    for (const SurfaceMesh& m : free_parts) {
+      back_thinned = std::max(back_thinned, surface_distance_max(m, {b.surface}, 0.25 * f.voxel_mm).max_mm);
+      back_whole = std::max(back_whole, surface_distance_max(m, {whole.surface}, 0.25 * f.voxel_mm).max_mm);
+    }
+    std::cout << "assemble " << name << " (mask surface, whole closing): volume " << whole.volume_mm3 << " ("
+              << 100 * (whole.volume_mm3 - reference) / reference << " %), back from the free faces " << back_whole
+              << " mm, thinned " << back_thinned << " mm\n";
+    CHECK(b.volume_mm3 < whole.volume_mm3);
+    CHECK(back_thinned < f.voxel_mm);
   }
 }
 
