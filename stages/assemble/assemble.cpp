@@ -406,8 +406,10 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
   // The mask surface, closed by mask_closing_voxels and, while the result still has handles, by up to 8 times that
   // (tunnels through a leaky segmentation need more than a voxel or two to close). Meshing costs far more than closing,
   // so the first pass meshes the configured closing and then only the larger closings whose voxels have no handle by
-  // their Euler characteristic (voxel_genus); should none of those give a valid surface, the second pass meshes 1, 2,
-  // 4 and 8 times the configured closing, where not yet meshed, whatever the screen says.
+  // their Euler characteristic (voxel_genus). The first pass thins each closing back to the union mask
+  // (mask_thin_grow_voxels) and meshes a thinned surface that fails once more with thicker sheets; should none of those
+  // give a valid surface, the second pass meshes 1, 2, 4 and 8 times the configured closing, whole, where a whole
+  // closing is not yet meshed, whatever the screen says. Every call lands on the grid of the whole ladder.
   const std::vector<double> factors = options.mask_closing_voxels == 0.0
                                           ? std::vector<double>{1.0}
                                           : std::vector<double>{1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0};
@@ -426,6 +428,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                               .facet_size_rel = 1.0 / options.mask_voxel_rel,       // facets about one work voxel
                               .facet_distance_rel = 0.25 / options.mask_voxel_rel,  // a quarter voxel from the level
                               .closing_candidates_mm = std::move(closing_voxels),
+                              .grid_closing_mm = factors.back() * options.mask_closing_voxels * options.voxel_mm,
                               .skip_if_handles = screen,
                               .mesh_first_candidate = mesh_first};
   };
@@ -489,8 +492,8 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
       if (screened_out) break;
       if (!done && ms.thinned && ms.prescreen_genus <= 0) {
         // The screen counts a sheet's edge-only voxel contacts as closed, which the meshed level may open: the same
-        // closing once more with the sheets a voxel thicker (MR02's liver, 2026-12-25: genus 1 at 3 voxels with one
-        // layer, genus 0 with two).
+        // closing once more, on the same grid, with the sheets a layer thicker (MR02's liver, 2026-12-25: genus 1 at
+        // 3 voxels with one layer, genus 0 with two).
         const double factor = ms.closing_mm / (options.mask_closing_voxels * options.voxel_mm);
         note("mask-surface", "closing " + std::to_string(factor * options.mask_closing_voxels) +
                                  " voxels: thinned again with sheets grown by " +

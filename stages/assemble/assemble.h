@@ -43,7 +43,8 @@ struct AssembleResult {
   double mask_grid_voxel_mm = 0.0;       //!< mask-surface: the union mask's grid spacing (assemble.mask_max_mvoxels)
   std::int64_t mask_grid_voxels = 0;     //!< mask-surface: its voxel count
   //! mask-surface: every closed field the mask surface's calls computed, in order (closing in work voxels, fill,
-  //! voxel genus, volume of the level's voxels in mL, whether it was meshed); a later call can list a closing again
+  //! voxel genus, volume of the level's voxels in mL, whether it was thinned, whether it was meshed); a later call can
+  //! list a closing again
   struct MaskCandidateReport {
     double closing_voxels = 0.0;
     std::string fill;

@@ -310,7 +310,7 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     throw InvalidInput("surface_from_union_mask: max_grid_voxels " + std::to_string(o.max_grid_voxels) + " < 0");
   // The grid: the meshes' box plus a margin for the blur and the largest closing, at voxel_mm, or coarser when that
   // holds more than max_grid_voxels (the margin, partly in voxels, grows with the voxel: the count is recomputed).
-  const double closing_max = *std::max_element(closings.begin(), closings.end());
+  const double closing_max = std::max(*std::max_element(closings.begin(), closings.end()), o.grid_closing_mm);
   // As the voxel grows the count falls toward the margin's own share, (floor(2 k) + 2)^3 with k its voxels.
   const double smallest = std::pow(std::floor(2.0 * (3.0 + 3.0 * o.blur_sigma_voxels)) + 2.0, 3.0);
   if (o.max_grid_voxels > 0 && static_cast<double>(o.max_grid_voxels) < smallest)
@@ -426,10 +426,11 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
     return result;
   }
   // Screened: every fill climbs the closings until its closed field has no handle by the screen; of those fields the
-  // one with the fewest voxels (the least volume added) is meshed. A closing adds to what a smaller one gave, so a
-  // fill stops climbing once it holds as many voxels as the best field found (the CT, 2026-12-25: the bridges keep a
+  // one with the fewest voxels (the least volume added) is meshed. A whole closing adds to what a smaller one gave, so
+  // a fill stops climbing once it holds as many voxels as the best field found (the CT, 2026-12-25: the bridges keep a
   // handle at 1.5 voxels in three runs of four with seeds 0.05 mm apart, where the dilation fill adds 6 % to the
-  // partial meshes, and close at 2.25 voxels with 0.5-2.6 %).
+  // partial meshes, and close at 2.25 voxels with 0.5-2.6 %). Thinned fields are not nested that way, so with
+  // thinning the stop is a heuristic: a wider closing's thinned field is seldom smaller (the sheets differ a little).
   std::vector<bool> climbing(fills.size(), true);
   bool found = false;
   std::size_t best_c = 0, best_f = 0, best_candidate = 0;

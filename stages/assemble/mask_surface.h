@@ -41,6 +41,9 @@ struct MaskSurfaceOptions {
   //! surface_from_union_mask: closing radii (mm) to try in this order instead of closing_mm alone; the union is
   //! rasterised and its dilation distance computed once for all of them. Ascending with skip_if_handles.
   std::vector<double> closing_candidates_mm;
+  //! surface_from_union_mask: the grid's margin allows for at least this closing (mm), so that calls with fewer
+  //! candidates land on the grid (and the union-mask cache entry) of a call with the whole ladder.
+  double grid_closing_mm = 0.0;
   //! Skip the (expensive) meshing of a closing whose blurred mask already has handles by its voxels (voxel_genus of
   //! the voxels at or above the 0.5 level, closed cubes) and go on to the next candidate: each seam fill climbs the
   //! closings until its field has no handle, and of those fields the one with the fewest voxels at the level is
@@ -99,7 +102,8 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
                                           UnionMaskCache* cache = nullptr);
 
 //! The same meshing of a binary mask on its own grid (e.g. a reference segmentation on an exam's grid, anisotropic or
-//! oblique): closing by options.closing_mm, cavities filled, blurred by blur_sigma_voxels along each axis, facets
+//! oblique): closing by options.closing_mm, cavities filled, blurred by blur_sigma_voxels along each axis (the
+//! cavities the blur seals filled too), facets
 //! relative to the smallest spacing (voxel_mm and seam_gap_mm are not used). A mask touching the grid border is closed
 //! flat there (outside the grid counts as outside).
 //! \throw psm::InvalidInput (bad options), psm::TopologyError (empty mask, no surface).

@@ -8,8 +8,8 @@
 
 namespace psm {
 
-//! Working memory of close_and_fill and voxel_genus, reused between calls on one grid (fresh 8-byte-per-voxel grids per
-//! closing are paged in anew each time).
+//! Working memory of close_and_fill, voxel_genus and thin_closing_fill, reused between calls on one grid (fresh
+//! 8-byte-per-voxel grids per closing are paged in anew each time).
 struct VoxelScratch {
   Mask outside;                             //!< the complement of the dilation
   Image<double> d_out;                      //!< its squared distance transform
@@ -39,7 +39,7 @@ void close_and_fill(Mask& m, double r_mm, const DilationLevels* levels, VoxelScr
 //! Homotopic thinning of a closed mask back toward the mask it was closed from: every voxel of `m` that is not in
 //! `keep` and whose removal changes neither the components nor the handles nor the cavities (a simple point, 26-
 //! connected foreground and 6-connected background, Bertrand and Malandain's test on the 3x3x3 neighbourhood) is
-//! removed, from the background inward, until none is left.
+//! removed, from the background inward, until none is left (the grid's outer layer is left as it is).
 //! What stays of the closing's fill are the sheets that span the tunnels it closed: a global closing also fills every
 //! concavity narrower than its ball, which has no topological role. The sheets are then grown by `thicken` layers of
 //! 26-neighbours that were in `m`, each added only when simple, so that they survive the blur. `m` keeps the genus,
