@@ -405,16 +405,17 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
   }
   // The mask surface, closed by mask_closing_voxels and, while the result still has handles, by up to 8 times that
   // (tunnels through a leaky segmentation need more than a voxel or two to close). Meshing costs far more than closing,
-  // so the first pass meshes the configured closing and then only the larger closings whose voxels have no handle by
-  // their Euler characteristic (voxel_genus). The first pass thins each closing back to the union mask
-  // (mask_thin_grow_voxels) and meshes a thinned surface that fails once more with thicker sheets; should none of those
-  // give a valid surface, the second pass meshes 1, 2, 4 and 8 times the configured closing, whole, where a whole
-  // closing is not yet meshed, whatever the screen says. Every call lands on the grid of the whole ladder.
+  // so the first pass meshes only closings whose voxels have no handle by their Euler characteristic (voxel_genus):
+  // in eight runs over the 20 real organs (2026-12-24/25), none of the 36 fields meshed with handles by that screen
+  // gave a surface without (it counts edge-only voxel contacts as closed, so it tends to see fewer than the mesh). The
+  // first pass thins each closing back to the union mask (mask_thin_grow_voxels) and meshes a thinned surface that
+  // fails once more with thicker sheets; should none of those give a valid surface, the second pass meshes 1, 2, 4 and
+  // 8 times the configured closing, whole, where a whole closing is not yet meshed, whatever the screen says. Every
+  // call lands on the grid of the whole ladder.
   const std::vector<double> factors = options.mask_closing_voxels == 0.0
                                           ? std::vector<double>{1.0}
                                           : std::vector<double>{1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0};
-  auto mask_options = [&](std::vector<double> closing_voxels, bool screen, bool mesh_first = false,
-                          int thin_grow_voxels = -1) {
+  auto mask_options = [&](std::vector<double> closing_voxels, bool screen, int thin_grow_voxels = -1) {
     for (double& c : closing_voxels) c *= options.mask_closing_voxels * options.voxel_mm;
     return MaskSurfaceOptions{.voxel_mm = options.mask_voxel_rel * options.voxel_mm,
                               .max_grid_voxels = mask_grid_max_voxels(options),
@@ -429,8 +430,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                               .facet_distance_rel = 0.25 / options.mask_voxel_rel,  // a quarter voxel from the level
                               .closing_candidates_mm = std::move(closing_voxels),
                               .grid_closing_mm = factors.back() * options.mask_closing_voxels * options.voxel_mm,
-                              .skip_if_handles = screen,
-                              .mesh_first_candidate = mesh_first};
+                              .skip_if_handles = screen};
   };
   std::vector<double> meshed;  // closing radii (mm) already meshed
   UnionMaskCache mask_cache;   // the union mask, for the calls on the same grid
@@ -482,11 +482,10 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
     // Screened pass: the candidates after the last one meshed, until one gives a valid surface or none is left.
     std::vector<double> left = factors;
     while (!done && options.try_mask_surface && !left.empty()) {
-      // The configured closing is always meshed when no fill is free of handles there (as without the screen); else
-      // the handle-free field of least volume, which may be a wider closing's. Should that surface fail, the closings
+      // The handle-free field of least volume, which may be a wider closing's. Should that surface fail, the closings
       // up to it are dropped here and come back only in the unscreened pass below.
-      MaskSurfaceResult ms = surface_from_union_mask(
-          meshes, mask_options(left, true, left.size() == factors.size(), options.mask_thin_grow_voxels), &mask_cache);
+      MaskSurfaceResult ms =
+          surface_from_union_mask(meshes, mask_options(left, true, options.mask_thin_grow_voxels), &mask_cache);
       const bool screened_out = ms.surface.triangles.empty();
       done = accept(ms);
       if (screened_out) break;
@@ -499,7 +498,7 @@ AssembleResult assemble_organ(const std::vector<PartialMesh>& meshes, const std:
                                  " voxels: thinned again with sheets grown by " +
                                  std::to_string(options.mask_thin_grow_voxels + 1) + " voxels");
         MaskSurfaceResult again = surface_from_union_mask(
-            meshes, mask_options({factor}, true, false, options.mask_thin_grow_voxels + 1), &mask_cache);
+            meshes, mask_options({factor}, true, options.mask_thin_grow_voxels + 1), &mask_cache);
         done = accept(again);
       }
       std::erase_if(

@@ -111,7 +111,8 @@ void blur(Volume& v, double sigma) {
 //! fresh grids per closing were paged in anew each time (MR05's liver, 79 M voxels: a quarter of the stage's time).
 struct UnionMaskCache::Scratch {
   VoxelScratch voxels;
-  Mask mask, keep;  //!< the closed mask (then its level); the unclosed one with its cavities filled (thinning)
+  //! the closed mask (then its level); the unclosed one with its cavities filled (thinning), then the thinned mask
+  Mask mask, keep;
   Volume field, best_field;
 };
 
@@ -205,6 +206,7 @@ void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm
     keep.voxels.assign(in.voxels.begin(), in.voxels.end());
     close_and_fill(keep, 0.0, nullptr, scratch.voxels);
     thin_closing_fill(mask, keep, o.thin_grow_voxels, scratch.voxels);
+    keep.voxels = mask.voxels;  // keep has served: its storage holds the thinned mask (screen() levels `mask`)
     screen();
     if (result.prescreen_genus <= 0) {
       result.thinned = true;
@@ -215,8 +217,7 @@ void closed_field(const Mask& in, const MaskSurfaceOptions& o, double closing_mm
     screen();
     if (result.prescreen_genus < thinned_genus) return;
     // No fewer handles with the whole closing: the thinned field, which adds less, is taken.
-    close();
-    thin_closing_fill(mask, keep, o.thin_grow_voxels, scratch.voxels);
+    mask.voxels = keep.voxels;
     screen();
     result.thinned = true;
     return;
@@ -436,7 +437,6 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
   std::size_t best_c = 0, best_f = 0, best_candidate = 0;
   MaskSurfaceResult best_screen;
   for (std::size_t c = 0; c < closings.size(); ++c) {
-    std::size_t fewest_f = 0, fewest_candidate = 0;
     MaskSurfaceResult fewest;  // the fill with the fewest handles at this closing
     bool any = false;
     for (std::size_t f = 0; f < fills.size(); ++f) {
@@ -449,7 +449,7 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
       const SeamFill fill = fills[f].bridges_mm > 0.0 ? SeamFill::Bridges : SeamFill::Dilation;
       result.candidates.push_back({closings[c], fill, screen.prescreen_genus, screen.level_voxels, screen.thinned});
       const bool fewer = !any || screen.prescreen_genus < fewest.prescreen_genus;
-      if (fewer) fewest_f = f, fewest_candidate = result.candidates.size() - 1, fewest = screen;
+      if (fewer) fewest = screen;
       any = true;
       if (found && screen.level_voxels >= best_screen.level_voxels) {
         climbing[f] = false;  // cannot do better at a larger closing
@@ -457,19 +457,11 @@ MaskSurfaceResult surface_from_union_mask(const std::vector<PartialMesh>& meshes
         climbing[f] = false;
         found = true, best_c = c, best_f = f, best_candidate = result.candidates.size() - 1, best_screen = screen;
         std::swap(best_field, field);
-      } else if (!found && fewer) {
-        std::swap(best_field, field);  // held for mesh_first_candidate until a field without handles turns up
       }
     }
     // A fill not computed yet (the dilation fill, while the bridges close) is not needed once a field is found.
     for (std::size_t f = 0; f < fills.size(); ++f)
       if (found && !masks[f]) climbing[f] = false;
-    if (!found && c == 0 && o.mesh_first_candidate) {
-      // The screen is conservative (an edge-only voxel contact counts as a handle): the first closing is meshed.
-      finish(0, fewest_f, fewest, fewest_candidate);
-      mesh_field(best_field, o, lo, hi, margin, result);
-      return result;
-    }
     if (!found && any) result.screened_out.emplace_back(closings[c], fewest.prescreen_genus);
     if (std::none_of(climbing.begin(), climbing.end(), [](bool b) { return b; })) break;
   }

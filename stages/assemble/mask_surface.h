@@ -50,9 +50,6 @@ struct MaskSurfaceOptions {
   //! meshed (a fill stops climbing once it holds as many as the best found). Without it the first candidate is
   //! meshed. When every candidate is skipped the result has no surface (and the last candidate's prescreen_genus > 0).
   bool skip_if_handles = false;
-  //! With skip_if_handles: mesh the first candidate whatever the screen says (it is conservative: an edge-only voxel
-  //! contact counts as a handle that the blurred level may not have).
-  bool mesh_first_candidate = false;
 };
 
 //! One closed field that surface_from_union_mask computed: its closing, seam fill, screen and size.
