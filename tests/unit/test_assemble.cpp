@@ -1144,6 +1144,24 @@ TEST_CASE("assemble: the screened mask surface meshes the handle-free field of l
   const double v_dilation = test::signed_volume(d.surface.vertices_lps_mm, d.surface.triangles);
   std::cout << "  enclosed: bridges " << v_bridges << " mm^3, dilation fill " << v_dilation << " mm^3\n";
   CHECK(v_bridges < v_dilation);
+  // The assemble stage's ladder from half a voxel with the bridges alone: the closings whose fields keep handles by
+  // the screen are not meshed (the first one was, until 2026-12-25, and never gave a valid surface on the real organs).
+  const AssembleResult a = assemble_organ(parts, "groove",
+                                          {.try_stitch = false,
+                                           .try_union = false,
+                                           .mask_closing_voxels = 0.5,
+                                           .mask_seam_fill = SeamFill::Bridges,
+                                           .voxel_mm = h});
+  CHECK(a.path == AssemblePath::MaskSurface);
+  CHECK(check_surface(a.surface).ok());
+  REQUIRE_FALSE(a.mask_candidates.empty());
+  CHECK(a.mask_candidates.front().voxel_genus > 0);
+  std::int64_t meshed = 0;
+  for (const auto& c : a.mask_candidates) {
+    if (c.meshed) CHECK(c.voxel_genus <= 0);
+    meshed += c.meshed;
+  }
+  CHECK(meshed >= 1);
 }
 
 // Where two organs meet, the segment stage can pin vertices as static without recording a contact pair between the
